@@ -1,0 +1,7 @@
+"""``python -m jaxslosh ...`` is the ``jaxslosh`` command."""
+
+import sys
+
+from jaxslosh.cli import main
+
+sys.exit(main())

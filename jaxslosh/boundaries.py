@@ -1,0 +1,75 @@
+"""Tank walls: fixed wall particles and their pressure from the sensor interpolation of eq. (17).
+
+Wall particles sit on the fluid lattice continued through the walls: layer k (k = 0, 1, ...)
+of the left wall at x = -(k + 1/2) dx, and likewise for the right wall, the bottom and (if the
+tank has one) the ceiling, with corners filled, so that the walls are at x = 0, x = l, z = 0 and
+z = H exactly. The number of layers covers the kernel support 3h (PHYSICS_NOTES s.1).
+
+Wall pressure (paper eq. 17, Gong & Liu's "sensor"): the pressure of wall particle B is the
+average of the pressures of the fluid particles near it, each carried to B's position with the
+hydrostatic correction of the tank-frame body force F, p_j + rho_j F . (r_B - r_j) (the paper's
+P_j + rho g Delta d, generalised to the non-inertial frame). We weight the average with the
+kernel W(r_Bj) instead of the paper's area bins: the same estimator with smooth weights, so the
+wall pressure is differentiable and has no bin-edge noise.
+
+    p_B = sum_j [p_j + rho_j F(r_B) . (r_B - r_j)] W_Bj / sum_j W_Bj,   p_B >= 0
+
+A dry wall particle (no fluid within 3h) gets p_B = 0. The wall density follows from the
+inverse Tait equation, and wall particles have zero velocity in the tank frame.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from jaxslosh.kernels import kernel_from_r2
+
+__all__ = ["lattice_spacing", "wall_particles", "sensor_pressure"]
+
+
+def lattice_spacing(length: float, depth: float, dx: float) -> tuple[float, float]:
+    """Spacings (sx, sz) in m of the particle lattice: the nearest to dx that fit a whole number
+    of particles along the tank length and across the still depth (|s - dx| / dx < 1 / n)."""
+    return length / max(1, round(length / dx)), depth / max(1, round(depth / dx))
+
+
+def wall_particles(length: float, height: float, spacing: tuple[float, float], layers: int,
+                   ceiling: bool) -> np.ndarray:
+    """Wall particle positions (Nw, 2) in m, tank frame.
+
+    Side walls: columns x = -(k + 1/2) sx and l + (k + 1/2) sx, rows (j + 1/2) sz below H.
+    Bottom: rows z = -(k + 1/2) sz across the whole width including the corners. Ceiling (if
+    any): rows z = H + (k + 1/2) sz across the whole width.
+    """
+    sx, sz = spacing
+    nx = int(round(length / sx))
+    k = np.arange(layers) + 0.5
+    rows = (np.arange(int(np.ceil(height / sz - 0.5))) + 0.5) * sz
+    rows = rows[rows < height]
+    cols_all = (np.arange(-layers, nx + layers) + 0.5) * sx
+    left = np.stack(np.meshgrid(-k * sx, rows, indexing="ij"), -1).reshape(-1, 2)
+    right = np.stack(np.meshgrid(length + k * sx, rows, indexing="ij"), -1).reshape(-1, 2)
+    bottom = np.stack(np.meshgrid(cols_all, -k * sz, indexing="ij"), -1).reshape(-1, 2)
+    parts = [bottom, left, right]
+    if ceiling:
+        parts.append(np.stack(np.meshgrid(cols_all, height + k * sz, indexing="ij"),
+                              -1).reshape(-1, 2))
+    return np.concatenate(parts, axis=0)
+
+
+def sensor_pressure(points, force, pos_j, rho_j, p_j, mask, h):
+    """Eq. (17) at points (R, 2): kernel-weighted, hydrostatically corrected fluid pressure (Pa).
+
+    ``force`` is the tank-frame body force (R, 2) at the points (m/s^2); ``pos_j, rho_j, p_j``
+    (R, K, ...) the fluid neighbours, ``mask`` (R, K) marks real fluid neighbours. Returns
+    (pressure (R,), kernel sum (R,) in 1/m^2); pressure is 0 where no fluid is within 3h.
+    """
+    dr = points[:, None, :] - pos_j                            # r_B - r_j (m)
+    r2 = jnp.where(mask, jnp.sum(dr * dr, axis=-1), 1e6)
+    w = jnp.where(mask, kernel_from_r2(r2, h), 0.0)
+    carried = p_j + rho_j * jnp.sum(force[:, None, :] * dr, axis=-1)
+    wsum = jnp.sum(w, axis=1)
+    safe = jnp.where(wsum > 0, wsum, 1.0)
+    p = jnp.where(wsum > 0, jnp.sum(w * carried, axis=1) / safe, 0.0)
+    return jnp.maximum(p, 0.0), wsum

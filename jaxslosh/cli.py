@@ -1,0 +1,121 @@
+"""The ``jaxslosh`` command line. Every command has a Python twin:
+
+    jaxslosh run CONFIG [--set k=v ...] [--out DIR]
+        jaxslosh.run(jaxslosh.load_scene(CONFIG, {k: v, ...}), out=DIR)
+    jaxslosh check CONFIG [--set k=v ...]
+        jaxslosh.load_scene(CONFIG, {k: v, ...})
+    jaxslosh plot DIR [--record CSV]
+        jaxslosh.plot.plot_results(DIR, record=CSV)
+
+Bad input prints one line naming the field and exits with status 2; a run that goes bad
+prints the step, time and cause and exits with status 3, keeping DIR/results.h5.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+__all__ = ["main"]
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="jaxslosh", description="SPH sloshing in 2D tanks")
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="run a scene and write DIR/results.h5 and DIR/probes.png")
+    r.add_argument("config", help="scene TOML file (see configs/)")
+    r.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override a scene key (repeatable), e.g. --set numerics.dx=0.04")
+    r.add_argument("--out", default=None, help="output folder (default runs/<name>/)")
+    r.add_argument("--no-plot", action="store_true", help="do not write the PNG")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    c = sub.add_parser("check", help="validate a scene and print what it resolves to")
+    c.add_argument("config")
+    c.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    pl = sub.add_parser("plot", help="plot DIR/results.h5 (against a record) as DIR/probes.png")
+    pl.add_argument("run_dir")
+    pl.add_argument("--record", default=None, help="CSV record (t_s, eta_m) to compare with")
+    pl.add_argument("--out", default=None, help="PNG path (default DIR/probes.png)")
+    return p
+
+
+def _fail(msg: str, code: int) -> int:
+    print(f"jaxslosh: error: {msg}", file=sys.stderr)
+    return code
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    from jaxslosh.records import RecordError
+    from jaxslosh.scene import SceneError
+
+    try:
+        if args.command == "check":
+            return _check(args)
+        if args.command == "run":
+            return _run(args)
+        if args.command == "plot":
+            from jaxslosh.plot import plot_results
+
+            png, metrics = plot_results(args.run_dir, record=args.record, out=args.out)
+            print(f"wrote {png}")
+            if metrics:
+                print(f"RMS error {metrics['rms']:.4f} m, correlation "
+                      f"{metrics['correlation']:.3f} over {metrics['points']} record points")
+            return 0
+    except (SceneError, RecordError) as exc:
+        return _fail(str(exc), 2)
+    except FileNotFoundError as exc:
+        return _fail(str(exc), 2)
+    return 1
+
+
+def _scene(args):
+    from jaxslosh.scene import load_scene, parse_override
+
+    return load_scene(args.config, dict(parse_override(o) for o in args.set))
+
+
+def _check(args) -> int:
+    from jaxslosh.integrate import default_time_step
+    from jaxslosh.particles import initial_fluid, walls
+
+    scene = _scene(args)
+    fluid = initial_fluid(scene)
+    nw = len(walls(scene, fluid.spacing))
+    dt = default_time_step(scene)
+    print(f"{scene.name}: ok. {len(fluid.mass)} fluid + {nw} wall particles, h = "
+          f"{scene.smoothing_length:.4g} m, c0 = {scene.sound_speed:.4g} m/s, dt = {dt:.4g} s, "
+          f"{round(scene.run.duration / dt)} steps; omega1 = {scene.omega1:.4f} rad/s")
+    return 0
+
+
+def _run(args) -> int:
+    from jaxslosh.driver import SimulationError, run
+    from jaxslosh.plot import plot_results
+    from jaxslosh.records import resolve_record
+
+    scene = _scene(args)
+    if scene.record is not None:
+        resolve_record(scene.record.file, scene.source)  # fail now, not after the run
+    out = Path(args.out) if args.out else Path("runs") / scene.name
+    try:
+        res = run(scene, out=out, progress=not args.quiet, plot=False)
+    except SimulationError as exc:
+        print(f"jaxslosh: run failed: {exc}\n  everything up to that point is in "
+              f"{out / 'results.h5'}", file=sys.stderr)
+        return 3
+    print(f"wrote {res.path} ({res.attrs['n_fluid']} fluid particles, {res.attrs['steps']} "
+          f"steps, {res.attrs['wall_time_s']:.1f} s wall)")
+    if not args.no_plot:
+        png, metrics = plot_results(out)
+        print(f"wrote {png}")
+        if metrics:
+            print(f"probe {scene.record.probe}: RMS error {metrics['rms']:.4f} m, "
+                  f"correlation {metrics['correlation']:.3f} against {scene.record.file}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

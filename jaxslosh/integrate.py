@@ -1,0 +1,257 @@
+"""The SPH system of a scene and its time integration.
+
+``make_system(scene)`` builds everything static (particles, walls, motion, neighbour search,
+time step) and returns an :class:`SPHSystem`; ``system.init()`` gives the initial
+:class:`SPHState` and neighbour list, ``system.step(state, nbrs, params)`` advances one step.
+Both are pure: state in, state out.
+
+Time stepping (PHYSICS_NOTES s.1 on eqs. 18-19): a symplectic kick-drift-kick (velocity
+Verlet) step with one force evaluation per step. The density is a position-like variable
+(it is the time integral of d/dt sum_j m_j W_ij), so it drifts with the positions:
+
+    v^{n+1/2} = v^n + dt/2 a^n                                           kick
+    r^{n+1}   = r^n + dt v^{n+1/2}                                       drift
+    rho^{n+1} = rho^n + dt (drho/dt)(r^{n+1}, v^{n+1/2})                 drift, eq. (7)
+    a^{n+1}   = a(r^{n+1}, v^{n+1/2}, rho^{n+1}, t^{n+1})                eqs. (8)-(9), (14)-(17)
+    v^{n+1}   = v^{n+1/2} + dt/2 a^{n+1}                                 kick
+
+The continuity pass is cheap (positions and velocities only). Lagging the density behind the
+positions instead (rho^{n+1/2} = rho^n + dt/2 (drho/dt)^n, the naive half-step form) makes the
+acoustic modes unstable above CFL ~ 0.1; this form is stable at CFL 0.25 (tested).
+
+The time step is fixed for a run: dt = cfl h / (c0 + sqrt(g d)), also bounded by the force
+condition dt <= cfl sqrt(h / a_max) with a_max the largest frame acceleration, then shortened
+so that a whole number of steps fits each output interval.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxslosh import particles
+from jaxslosh.boundaries import sensor_pressure
+from jaxslosh.forces import (
+    SPHParams,
+    balsara_switch,
+    continuity_rate,
+    density_from_pressure,
+    momentum_rate,
+    pressure_from_density,
+    sound_speed_at,
+    velocity_gradients,
+)
+from jaxslosh.motion import Motion, body_force, make_motion, max_frame_acceleration
+from jaxslosh.neighbors import NeighborSearch, make_neighbor_search
+from jaxslosh.scene import Scene
+
+__all__ = ["SPHState", "SPHSystem", "make_system", "time_step_limit", "default_time_step"]
+
+STABLE_CFL = 0.5  # a fixed dt above 0.5 h / (c0 + v) is rejected as unstable
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class SPHState:
+    """Fluid particle state in the tank frame (SI units). ``step`` counts time steps; the time
+    is ``step * dt`` (kept exact in float32 over 10^6 steps, unlike a running sum)."""
+
+    position: jax.Array       # (Nf, 2) m
+    velocity: jax.Array       # (Nf, 2) m/s
+    density: jax.Array        # (Nf,) kg/m^3
+    acceleration: jax.Array   # (Nf, 2) m/s^2, at the current step
+    density_rate: jax.Array   # (Nf,) kg/m^3/s, at the current step
+    step: jax.Array           # () int32
+
+
+def _reference_speed(scene: Scene) -> float:
+    return math.sqrt(scene.fluid.gravity * scene.fluid.depth)
+
+
+def _max_acceleration(scene: Scene) -> float:
+    motion = make_motion(scene)
+    extent = math.hypot(scene.tank.length, scene.tank.height)
+    return max_frame_acceleration(motion, scene.run.duration, extent)
+
+
+def time_step_limit(scene: Scene) -> float:
+    """The largest stable fixed dt (s): CFL 0.5 h / (c0 + sqrt(g d)) and 0.5 sqrt(h / a_max)."""
+    h, c0 = scene.smoothing_length, scene.sound_speed
+    cfl = STABLE_CFL * h / (c0 + _reference_speed(scene))
+    force = STABLE_CFL * math.sqrt(h / _max_acceleration(scene))
+    return min(cfl, force)
+
+
+def default_time_step(scene: Scene) -> float:
+    """dt (s) from numerics.cfl (or numerics.dt), fitted to a whole number of steps per output
+    interval."""
+    if scene.numerics.dt is not None:
+        dt = scene.numerics.dt
+    else:
+        h, c0, cfl = scene.smoothing_length, scene.sound_speed, scene.numerics.cfl
+        dt = min(cfl * h / (c0 + _reference_speed(scene)),
+                 cfl * math.sqrt(h / _max_acceleration(scene)))
+    n = math.ceil(scene.run.output_interval / dt - 1e-9)
+    return scene.run.output_interval / n
+
+
+@dataclass(frozen=True)
+class SPHSystem:
+    """Static description of one scene's particle system (built once, closed over by jit)."""
+
+    scene: Scene
+    motion: Motion
+    params: SPHParams
+    dtype: jnp.dtype
+    dt: float
+    steps_per_output: int
+    spacing: tuple[float, float]
+    fluid_mass: jax.Array          # (Nf,) kg per m of breadth
+    initial_position: jax.Array    # (Nf, 2)
+    initial_velocity: jax.Array    # (Nf, 2)
+    initial_density: jax.Array     # (Nf,)
+    wall_position: jax.Array       # (Nw, 2)
+    wall_volume: float             # m^2 per wall particle (per m of breadth)
+    neighbors: NeighborSearch = field(repr=False)
+
+    @property
+    def n_fluid(self) -> int:
+        return int(self.fluid_mass.shape[0])
+
+    @property
+    def n_wall(self) -> int:
+        return int(self.wall_position.shape[0])
+
+    def all_positions(self, fluid_position):
+        """Fluid then wall positions (N, 2): the layout of the neighbour list."""
+        return jnp.concatenate([fluid_position, self.wall_position], axis=0)
+
+    # ------------------------------------------------------------------ rates (eqs. 7-9, 17)
+    def wall_pressure(self, params: SPHParams, position, density, step, idx):
+        """Wall-particle pressure (Nw,) by eq. (17) from the fluid neighbours in ``idx``."""
+        nf = self.n_fluid
+        idx_w = idx[nf:]
+        mask = idx_w < nf
+        j = jnp.where(mask, idx_w, 0)
+        p_f = pressure_from_density(density, params)
+        force = body_force(self.motion, self.time_of(step), self.wall_position)
+        p_w, _ = sensor_pressure(self.wall_position, force, position[j], density[j], p_f[j],
+                                 mask, params.h)
+        return p_w
+
+    def density_rate(self, params: SPHParams, position, velocity, density, idx):
+        """drho/dt (Nf,) of the fluid particles, eq. (7); walls move with the tank (v = 0).
+
+        A wall particle has the fixed volume V_w of its lattice cell; in eq. (7) it enters
+        with the mass rho_i V_w of the fluid particle it meets (the fluid volume it replaces).
+        """
+        nf, nw = self.n_fluid, self.n_wall
+        idx_f = idx[:nf]
+        mask = idx_f < nf + nw
+        j = jnp.where(mask, idx_f, 0)
+        fluid_mass_j = jnp.concatenate([self.fluid_mass, jnp.zeros((nw,), self.dtype)])[j]
+        m_j = jnp.where(j >= nf, density[:, None] * self.wall_volume, fluid_mass_j)
+        m_j = jnp.where(mask, m_j, 0.0)
+        vel_all = jnp.concatenate([velocity, jnp.zeros((nw, 2), velocity.dtype)])
+        return continuity_rate(position, velocity, self.all_positions(position)[j], vel_all[j],
+                               m_j, mask, params.h)
+
+    def acceleration(self, params: SPHParams, position, velocity, density, step, idx):
+        """dv/dt (Nf, 2) of the fluid particles: eq. (8) with (9), walls by eq. (17), plus the
+        tank-frame body force (14)-(15). A wall particle's mass is rho_w V_w, so that its
+        pressure term m_w p_w / rho_w^2 = V_w p_w / rho_w matches that of a fluid particle."""
+        nf, nw = self.n_fluid, self.n_wall
+        p_f = pressure_from_density(density, params)
+        p_w = self.wall_pressure(params, position, density, step, idx)
+        rho_w = density_from_pressure(p_w, params)
+        idx_f = idx[:nf]
+        mask = idx_f < nf + nw
+        j = jnp.where(mask, idx_f, 0)
+        m_all = jnp.concatenate([self.fluid_mass, rho_w * self.wall_volume])
+        m_j = jnp.where(mask, m_all[j], 0.0)
+        vel_all = jnp.concatenate([velocity, jnp.zeros((nw, 2), velocity.dtype)])
+        pos_j, vel_j = self.all_positions(position)[j], vel_all[j]
+        rho_j = jnp.concatenate([density, rho_w])[j]
+        p_j = jnp.concatenate([p_f, p_w])[j]
+        if params.balsara:
+            div, curl = velocity_gradients(position, velocity, density, pos_j, vel_j, m_j,
+                                           mask, params.h)
+            sw_f = balsara_switch(div, curl, sound_speed_at(density, params), params.h)
+            # A wall particle takes the switch of the fluid particle it interacts with.
+            sw_all = jnp.concatenate([sw_f, jnp.zeros((nw,), sw_f.dtype)])
+            sw_j = jnp.where(j >= nf, sw_f[:, None], sw_all[j])
+        else:
+            sw_f = sw_j = None
+        acc = momentum_rate(position, velocity, density, p_f, sw_f,
+                            pos_j, vel_j, rho_j, p_j, m_j, sw_j, mask, params)
+        return acc + body_force(self.motion, self.time_of(step), position, velocity)
+
+    def time_of(self, step):
+        """Time (s) of a step count, in the working dtype."""
+        return jnp.asarray(step, self.dtype) * jnp.asarray(self.dt, self.dtype)
+
+    # ------------------------------------------------------------------ init and step
+    def init(self, params: SPHParams | None = None, nbrs=None):
+        """(initial SPHState, neighbour list), with the rates at t = 0 for the first kick.
+        ``nbrs`` is a neighbour list for the initial positions (default: a fresh one)."""
+        params = self.params if params is None else params
+        if nbrs is None:
+            nbrs = self.neighbors.allocate(self.all_positions(self.initial_position))
+        step0 = jnp.zeros((), jnp.int32)
+        drho = self.density_rate(params, self.initial_position, self.initial_velocity,
+                                 self.initial_density, nbrs.idx)
+        acc = self.acceleration(params, self.initial_position, self.initial_velocity,
+                                self.initial_density, step0, nbrs.idx)
+        state = SPHState(self.initial_position, self.initial_velocity, self.initial_density,
+                         acc, drho, step0)
+        return state, nbrs
+
+    def step(self, state: SPHState, nbrs, params: SPHParams):
+        """One kick-drift-kick step (module docstring). Pure: (state, nbrs) -> (state, nbrs)."""
+        dt = jnp.asarray(self.dt, self.dtype)
+        v_half = state.velocity + 0.5 * dt * state.acceleration          # kick
+        position = state.position + dt * v_half                          # drift
+        step = state.step + 1
+        nbrs = self.neighbors.update(self.all_positions(position), nbrs)
+        drho = self.density_rate(params, position, v_half, state.density, nbrs.idx)  # (7)
+        density = state.density + dt * drho                              # drift (density)
+        acc = self.acceleration(params, position, v_half, density, step, nbrs.idx)
+        new = SPHState(position, v_half + 0.5 * dt * acc, density, acc, drho, step)  # kick
+        return new, nbrs
+
+
+def make_params(scene: Scene, dtype) -> SPHParams:
+    """The scene's continuous scheme parameters as arrays of ``dtype``."""
+    a = lambda v: jnp.asarray(v, dtype)  # noqa: E731
+    return SPHParams(h=a(scene.smoothing_length), rho0=a(scene.fluid.density),
+                     c0=a(scene.sound_speed), alpha=a(scene.numerics.alpha),
+                     beta=a(scene.numerics.beta), balsara=scene.numerics.balsara)
+
+
+def make_system(scene: Scene) -> SPHSystem:
+    """Build the particle system of a (validated) scene."""
+    dtype = jnp.dtype(scene.numerics.dtype)
+    params = make_params(scene, dtype)
+    fluid = particles.initial_fluid(scene)
+    walls = particles.walls(scene, fluid.spacing)
+    dt = default_time_step(scene)
+    tank = scene.tank
+    layers_width = scene.wall_layers * max(fluid.spacing)
+    lower = np.array([-layers_width, -layers_width])
+    top = tank.height + layers_width if tank.ceiling else tank.height + max(0.5 * tank.height,
+                                                                          layers_width)
+    upper = np.array([tank.length + layers_width, top])
+    search = make_neighbor_search(lower, upper, scene.smoothing_length,
+                                  scene.numerics.skin * scene.numerics.dx)
+    arr = lambda v: jnp.asarray(v, dtype)  # noqa: E731
+    return SPHSystem(
+        scene=scene, motion=make_motion(scene), params=params, dtype=dtype, dt=dt,
+        steps_per_output=int(round(scene.run.output_interval / dt)), spacing=fluid.spacing,
+        fluid_mass=arr(fluid.mass), initial_position=arr(fluid.position),
+        initial_velocity=arr(fluid.velocity), initial_density=arr(fluid.density),
+        wall_position=arr(walls), wall_volume=float(np.prod(fluid.spacing)),
+        neighbors=search)

@@ -1,0 +1,145 @@
+"""Tank motion and the body force it induces in the tank-fixed frame (paper eqs. 12-15).
+
+The tank is rigid. A tank-fixed point r (x from the left wall, z from the bottom) is at
+
+    X(t) = x_s(t) e_x + c + R(theta(t)) (r - c)
+
+in the inertial frame, with x_s the surge displacement along the inertial +x axis (m), theta the
+pitch angle, counter-clockwise positive (rad), c the tank-fixed rotation centre (m) and R the
+rotation matrix. Newton's law in the tank frame then gives the body force per unit mass (m/s^2)
+
+    F = R^T [(0, -g) - xdd_s e_x]              gravity and surge, rotated into the tank
+        + thetadd (z', -x')                     Euler
+        + thetad^2 (x', z')                     centrifugal
+        + 2 thetad (w, -u)                      Coriolis (does no work: F_cor . v = 0)
+
+with (x', z') = r - c and (u, w) the tank-frame velocity. For small theta and c at the origin
+this is eqs. (14)-(15) with the Coriolis sign corrected (PHYSICS_NOTES s.1).
+
+The motion derivatives are obtained by automatic differentiation of x_s(t) and theta(t),
+never by hand. A scene without pitch has theta = 0 specialised away at trace time: the body
+force is then uniform, (-xdd_s, -g).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+
+from jaxslosh.scene import Pitch, Scene, Surge
+
+__all__ = ["Motion", "make_motion", "body_force", "ramp_factor"]
+
+
+def ramp_factor(t, ramp: float):
+    """Smooth ramp 0 -> 1 over ``ramp`` seconds: (1 - cos(pi t / ramp)) / 2; 1 if ramp = 0."""
+    if ramp <= 0.0:
+        return jnp.ones_like(t)
+    s = jnp.clip(t / ramp, 0.0, 1.0)
+    return 0.5 * (1.0 - jnp.cos(math.pi * s))
+
+
+def _harmonic(amplitude: float, omega: float, phase: float, start: str, ramp: float
+              ) -> Callable:
+    """q(t) = ramp(t) * A sin(omega t + phase)            (start = "sine", eqs. 12-13)
+       q(t) = ramp(t) * A [cos(omega t + phase) - cos phase]   (start = "rest")."""
+
+    def q(t):
+        if start == "sine":
+            base = amplitude * jnp.sin(omega * t + phase)
+        else:
+            base = amplitude * (jnp.cos(omega * t + phase) - math.cos(phase))
+        return ramp_factor(t, ramp) * base
+
+    return q
+
+
+@dataclass(frozen=True)
+class Motion:
+    """The rigid tank motion of one scene: callables of time t (s) and static flags.
+
+    ``surge(t)`` is x_s in m, ``pitch(t)`` is theta in rad; ``None`` where the scene has none.
+    ``center`` is the tank-fixed rotation centre (m).
+    """
+
+    surge: Callable | None
+    pitch: Callable | None
+    center: tuple[float, float]
+    gravity: float
+
+    def surge_kinematics(self, t):
+        """(x_s, xd_s, xdd_s) at time t, by forward-mode autodiff of x_s(t)."""
+        return _derivatives(self.surge, t)
+
+    def pitch_kinematics(self, t):
+        """(theta, thetad, thetadd) at time t, by forward-mode autodiff of theta(t)."""
+        return _derivatives(self.pitch, t)
+
+
+def _derivatives(q: Callable | None, t):
+    if q is None:
+        zero = jnp.zeros_like(t)
+        return zero, zero, zero
+    dq = lambda s: jax.jvp(q, (s,), (jnp.ones_like(s),))[1]  # noqa: E731
+    value, velocity = jax.jvp(q, (t,), (jnp.ones_like(t),))
+    _, acceleration = jax.jvp(dq, (t,), (jnp.ones_like(t),))
+    return value, velocity, acceleration
+
+
+def make_motion(scene: Scene) -> Motion:
+    """Build the :class:`Motion` of a scene (frequencies resolved, phases in radians)."""
+
+    def build(m: Surge | Pitch | None, amplitude: float) -> Callable | None:
+        if m is None or amplitude == 0.0:
+            return None
+        return _harmonic(amplitude, scene.motion_frequency(m), math.radians(m.phase_deg),
+                         m.start, m.ramp)
+
+    surge = build(scene.surge, scene.surge.amplitude if scene.surge else 0.0)
+    pitch = build(scene.pitch, math.radians(scene.pitch.amplitude_deg) if scene.pitch else 0.0)
+    return Motion(surge=surge, pitch=pitch, center=scene.pitch_center,
+                  gravity=scene.fluid.gravity)
+
+
+def body_force(motion: Motion, t, position, velocity=None):
+    """Tank-frame body force per unit mass F (m/s^2) at ``position`` (..., 2) and time t (s).
+
+    ``velocity`` (..., 2) enters only through the Coriolis term; pass ``None`` for points at
+    rest in the tank frame (walls, sensors).
+    """
+    g = motion.gravity
+    _, _, surge_acc = motion.surge_kinematics(t)
+    if motion.pitch is None:
+        # No rotation: F = (-xdd_s, -g), uniform in space.
+        fx = -surge_acc * jnp.ones(position.shape[:-1], position.dtype)
+        fz = -g * jnp.ones(position.shape[:-1], position.dtype)
+        return jnp.stack([fx, fz], axis=-1)
+    theta, rate, rate_dot = motion.pitch_kinematics(t)
+    cos, sin = jnp.cos(theta), jnp.sin(theta)
+    # R^T [(-xdd_s, -g)]: inertial gravity + surge reaction, rotated into the tank frame.
+    ax_inertial, az_inertial = -surge_acc, -g
+    fx = cos * ax_inertial + sin * az_inertial
+    fz = -sin * ax_inertial + cos * az_inertial
+    xr = position[..., 0] - motion.center[0]
+    zr = position[..., 1] - motion.center[1]
+    fx = fx + rate_dot * zr + rate**2 * xr          # Euler + centrifugal, eq. (14)
+    fz = fz - rate_dot * xr + rate**2 * zr          # Euler + centrifugal, eq. (15)
+    if velocity is not None:
+        fx = fx + 2.0 * rate * velocity[..., 1]     # Coriolis, +2 thetad w
+        fz = fz - 2.0 * rate * velocity[..., 0]     # Coriolis, -2 thetad u (corrected sign)
+    return jnp.stack([fx, fz], axis=-1)
+
+
+def max_frame_acceleration(motion: Motion, duration: float, extent: float) -> float:
+    """Largest |F| (m/s^2) over [0, duration] for points within ``extent`` m of the rotation
+    centre, sampled finely (for the force condition on dt)."""
+    n = max(2000, int(200 * duration))
+    t = jnp.linspace(0.0, duration, n)
+    _, _, sacc = jax.vmap(motion.surge_kinematics)(t)
+    _, rate, rate_dot = jax.vmap(motion.pitch_kinematics)(t)
+    a = (jnp.abs(sacc) + motion.gravity + extent * (jnp.abs(rate_dot) + rate**2))
+    return float(jnp.max(a))

@@ -1,0 +1,83 @@
+"""Neighbour lists: jax-md's cell-list ``neighbor_list`` over fluid + wall particles.
+
+The list is built with cutoff 3h + skin and rebuilt (inside the jitted step, by jax-md's own
+displacement test) only when some particle has moved more than skin / 2 since the last build.
+Its capacity is static: overflow sets a flag that the driver reads on the host after every
+chunk, then it reallocates with headroom and recomputes that chunk. A pair is never silently
+dropped: results of an overflowed chunk are discarded, not written.
+
+jax-md's cell list needs coordinates in [0, box); tank coordinates (origin at the inner lower
+left corner, walls at negative x and z) are shifted by ``offset`` before every call.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import jax.numpy as jnp
+import numpy as np
+from jax_md import partition, space
+
+from jaxslosh.kernels import SUPPORT
+
+__all__ = ["NeighborSearch", "make_neighbor_search"]
+
+
+@dataclass(frozen=True)
+class NeighborSearch:
+    """jax-md neighbour functions for one particle layout (static, not a pytree)."""
+
+    fns: partition.NeighborListFns
+    offset: np.ndarray        # (2,) m, added to tank coordinates
+    box: np.ndarray           # (2,) m, size of the search domain
+    cutoff: float             # interaction radius 3h (m)
+    skin: float               # m
+
+    def allocate(self, positions, capacity: int | None = None, exact: bool = False):
+        """A new list for ``positions`` (N, 2).
+
+        By default jax-md sizes it at 1.25 x the current maximum occupancy; ``capacity`` raises
+        that to at least ``capacity`` slots per particle, or with ``exact=True`` sets it to
+        exactly ``capacity`` (which may overflow at once: used to test the recovery).
+        """
+        q = positions + self.offset
+        nbrs = self.fns.allocate(q)
+        if capacity is None:
+            return nbrs
+        if not exact:
+            if nbrs.max_occupancy < capacity:
+                nbrs = self.fns.allocate(q, extra_capacity=int(capacity - nbrs.max_occupancy))
+            return nbrs
+        n = q.shape[0]
+        occupancy = int(jnp.max(jnp.sum(nbrs.idx < n, axis=1)))
+        width = nbrs.idx.shape[1]
+        idx = nbrs.idx[:, :capacity] if capacity <= width else jnp.pad(
+            nbrs.idx, ((0, 0), (0, capacity - width)), constant_values=n)
+        error = nbrs.error.update(partition.PartitionErrorCode.NEIGHBOR_LIST_OVERFLOW,
+                                  jnp.asarray(occupancy > capacity))
+        return dataclasses.replace(nbrs, idx=idx, error=error, max_occupancy=int(capacity))
+
+    def update(self, positions, nbrs):
+        """Update (rebuilding only if needed) inside jit."""
+        return self.fns.update(positions + self.offset, nbrs)
+
+    def inside(self, positions):
+        """Boolean (N,): inside the search domain (outside it the cell list is not valid)."""
+        q = positions + self.offset
+        return jnp.all((q >= 0.0) & (q < self.box), axis=-1)
+
+
+def make_neighbor_search(lower: np.ndarray, upper: np.ndarray, h: float, skin: float,
+                         capacity_multiplier: float = 1.25) -> NeighborSearch:
+    """Neighbour search for particles within the box [lower, upper] (tank coordinates, m)."""
+    cutoff = SUPPORT * h
+    margin = cutoff + skin
+    offset = -np.asarray(lower, float) + margin
+    box = np.asarray(upper, float) - np.asarray(lower, float) + 2 * margin
+    displacement, _ = space.free()
+    fns = partition.neighbor_list(
+        displacement, jnp.asarray(box), r_cutoff=cutoff, dr_threshold=skin,
+        capacity_multiplier=capacity_multiplier, format=partition.NeighborListFormat.Dense,
+        mask_self=True)
+    return NeighborSearch(fns=fns, offset=offset, box=box, cutoff=cutoff, skin=skin)

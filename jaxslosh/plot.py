@@ -1,0 +1,78 @@
+"""Plots of a run: probe elevation (against a measured record, with RMS error and correlation
+in the legend) and sensor pressures. Written as PNG next to results.h5."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from jaxslosh.io import load_results  # noqa: E402
+from jaxslosh.records import compare, load_record, resolve_record  # noqa: E402
+
+__all__ = ["plot_results", "record_of"]
+
+
+def record_of(results, record: str | None = None):
+    """(path, probe index, t_start, t_end) of the record to compare with: the given CSV, else
+    the scene's [record] table; None if neither."""
+    scene = tomllib.loads(results.attrs["config_toml"])
+    rec = scene.get("record", {})
+    if record is not None:
+        return Path(record), int(rec.get("probe", 0)), 0.0, None
+    if not rec.get("file"):
+        return None
+    source = results.attrs.get("scene_source") or None
+    path = resolve_record(rec["file"], source)
+    return path, int(rec.get("probe", 0)), float(rec.get("t_start", 0.0)), rec.get("t_end")
+
+
+def plot_results(run_dir: str | Path, record: str | None = None, out: str | Path | None = None
+                 ) -> tuple[Path, dict | None]:
+    """Plot ``run_dir/results.h5``; returns (PNG path, metrics against the record or None)."""
+    res = load_results(run_dir)
+    run_dir = res.path.parent
+    rec = record_of(res, record)
+    metrics = None
+    n_panels = 2 if res.pressure.shape[1] else 1
+    fig, axes = plt.subplots(n_panels, 1, figsize=(10, 3.6 * n_panels), sharex=True,
+                             squeeze=False)
+    ax = axes[0, 0]
+    for p, x in enumerate(res.probe_x):
+        ax.plot(res.probe_time, res.elevation[:, p], lw=1.3,
+                label=f"jaxslosh {res.attrs.get('model', 'sph')}, probe x = {x:g} m")
+    if rec is not None:
+        path, probe, t0, t1 = rec
+        t_r, e_r = load_record(path)
+        metrics = compare(res.probe_time, res.elevation[:, probe], t_r, e_r, t0, t1)
+        ax.plot(t_r, e_r, "k.", ms=4,
+                label=f"record {path.name}: RMS {metrics['rms'] * 1000:.1f} mm, "
+                      f"r = {metrics['correlation']:.3f}")
+    ax.axhline(0.0, color="0.7", lw=0.6)
+    ax.set_ylabel("elevation (m)")
+    ax.set_title(f"{res.attrs.get('name', '')}: dx = {_spacing(res)}, "
+                 f"{res.attrs.get('n_fluid', '?')} fluid particles, status {res.status[:40]}")
+    ax.legend(loc="upper left", fontsize=8)
+    if n_panels == 2:
+        ax2 = axes[1, 0]
+        for s, (x, z) in enumerate(res.sensor_position):
+            ax2.plot(res.sensor_time, res.pressure[:, s] / 1000.0, lw=1.0,
+                     label=f"sensor ({x:g}, {z:g}) m")
+        ax2.set_ylabel("pressure (kPa)")
+        ax2.legend(loc="upper left", fontsize=8)
+    axes[-1, 0].set_xlabel("time (s)")
+    fig.tight_layout()
+    png = Path(out) if out else run_dir / "probes.png"
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return png, metrics
+
+
+def _spacing(res) -> str:
+    s = np.atleast_1d(res.attrs.get("spacing", [np.nan]))
+    return f"{float(s[0]):.4g} m"

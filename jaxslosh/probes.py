@@ -1,0 +1,118 @@
+"""Wave probes and pressure sensors, measured from the fluid particles.
+
+Wave probe (a vertical line fixed to the tank at x = x_p). Along it we sample the fluid
+fraction at points z_k spaced dx/4 from the bottom to the top of the tank,
+
+    phi(z_k) = sum_j V_j W(r_k - r_j) / int_tank W(r_k - r') dr',     V_j = m_j / rho_j,
+
+where the denominator is the part of the kernel that lies inside the tank (so phi = 1 in the
+bulk, also next to the walls and the bottom, and 1/2 on a flat free surface). The free surface
+is the first crossing of phi = 1/2 going up from the bottom, located by linear interpolation
+between samples; the elevation is that height minus the still depth d (m), measured along the
+tank's own vertical as a probe fixed to the tank would. Droplets and splash above the connected
+column, and liquid stuck to the ceiling, are not counted; a single stray particle cannot move
+the reading (unlike "the highest particle"). The reading is differentiable in the particle
+positions almost everywhere.
+
+Pressure sensor: eq. (17) at the sensor point (see :mod:`jaxslosh.boundaries`), from all fluid
+particles within 3h; 0 Pa when dry.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax.numpy as jnp
+import numpy as np
+
+from jaxslosh.boundaries import sensor_pressure
+from jaxslosh.kernels import SUPPORT, kernel_from_r2
+from jaxslosh.motion import body_force
+
+__all__ = ["ProbeGeometry", "make_probes", "probe_elevation", "sensor_readings"]
+
+
+@dataclass(frozen=True)
+class ProbeGeometry:
+    """Static sampling points of the wave probes."""
+
+    x: np.ndarray            # (P,) probe positions (m)
+    z: np.ndarray            # (M,) sample heights (m)
+    norm: np.ndarray         # (P, M) kernel integral inside the tank at each sample point
+    depth: float
+    h: float
+
+
+def _kernel_np(r2, h):
+    return np.asarray(kernel_from_r2(np.asarray(r2), h))
+
+
+def _kernel_inside(xp: float, z: np.ndarray, h: float, length: float, top: float) -> np.ndarray:
+    """int over the tank [0, l] x [0, top] of W(r_k - r') dr' for points (xp, z_k)."""
+    n = 121
+    s = np.linspace(-SUPPORT * h, SUPPORT * h, n)
+    ds = s[1] - s[0]
+    wts = np.full(n, ds)
+    wts[0] = wts[-1] = 0.5 * ds  # trapezoid
+    qx, qz = np.meshgrid(s, s, indexing="ij")
+    w = _kernel_np(qx**2 + qz**2, h) * wts[:, None] * wts[None, :]
+    inside_x = ((xp + qx) >= 0) & ((xp + qx) <= length)
+    full = w.sum()
+    out = np.empty(len(z))
+    for k, zk in enumerate(z):
+        inside = inside_x & ((zk + qz) >= 0) & ((zk + qz) <= top)
+        out[k] = (w * inside).sum() / full  # fraction of the (normalised) kernel inside
+    return out
+
+
+def make_probes(x, length: float, height: float, depth: float, dx: float, h: float
+                ) -> ProbeGeometry:
+    """Sampling geometry for probes at positions ``x`` (m from the left wall)."""
+    x = np.asarray(x, float)
+    dz = 0.25 * dx
+    z = (np.arange(int(np.ceil(height / dz))) + 0.5) * dz
+    z = z[z < height]
+    norm = np.stack([_kernel_inside(xp, z, h, length, height) for xp in x]) if len(x) else \
+        np.zeros((0, len(z)))
+    return ProbeGeometry(x=x, z=z, norm=norm, depth=depth, h=h)
+
+
+def probe_elevation(geom: ProbeGeometry, position, volume):
+    """Free-surface elevation (P,) in m relative to the still level, at each probe."""
+    if len(geom.x) == 0:
+        return jnp.zeros((0,), position.dtype)
+    dtype = position.dtype
+    xs = jnp.asarray(geom.x, dtype)
+    zs = jnp.asarray(geom.z, dtype)
+    dx2 = (position[None, :, 0] - xs[:, None]) ** 2                      # (P, N)
+    dz2 = (position[None, :, 1] - zs[:, None]) ** 2                      # (M, N)
+    r2 = dx2[:, None, :] + dz2[None, :, :]                               # (P, M, N)
+    phi = jnp.sum(kernel_from_r2(r2, geom.h) * volume, axis=-1) / jnp.asarray(geom.norm, dtype)
+    below = phi < 0.5
+    m = len(geom.z)
+    any_below = jnp.any(below, axis=1)
+    k = jnp.where(any_below, jnp.argmax(below, axis=1), m - 1)           # first sample < 1/2
+    km1 = jnp.maximum(k - 1, 0)
+    take = lambda a, i: jnp.take_along_axis(a, i[:, None], axis=1)[:, 0]  # noqa: E731
+    phi_lo, phi_hi = take(phi, km1), take(phi, k)
+    z_lo, dz = zs[km1], zs[1] - zs[0]
+    frac = jnp.clip((phi_lo - 0.5) / jnp.where(phi_lo - phi_hi > 0, phi_lo - phi_hi, 1.0),
+                    0.0, 1.0)
+    surface = jnp.where(k == 0, 0.0, z_lo + frac * dz)
+    surface = jnp.where(any_below, surface, zs[-1])
+    return surface - geom.depth
+
+
+def sensor_readings(points, motion, time, position, density, pressure, h):
+    """Pressure (S,) in Pa at sensor points (S, 2), eq. (17), from all fluid particles."""
+    if points.shape[0] == 0:
+        return jnp.zeros((0,), position.dtype)
+    force = body_force(motion, time, points)
+    s = points.shape[0]
+    n = position.shape[0]
+    pos_j = jnp.broadcast_to(position[None], (s, n, 2))
+    rho_j = jnp.broadcast_to(density[None], (s, n))
+    p_j = jnp.broadcast_to(pressure[None], (s, n))
+    mask = jnp.ones((s, n), bool)
+    p, _ = sensor_pressure(points, force, pos_j, rho_j, p_j, mask, h)
+    return p

@@ -1,0 +1,74 @@
+"""Measured probe records (CSV of time and elevation) and the error metrics against them."""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["RecordError", "load_record", "resolve_record", "compare"]
+
+
+class RecordError(ValueError):
+    """A record file that is missing or malformed; the message names the file and the problem."""
+
+
+def resolve_record(name: str, scene_source: str | None = None) -> Path:
+    """Find a record: an existing path; else beside the scene file; else in the package data."""
+    candidates = [Path(name)]
+    if scene_source:
+        candidates.append(Path(scene_source).parent / name)
+    candidates.append(Path(str(resources.files("jaxslosh") / "data" / Path(name).name)))
+    for c in candidates:
+        if c.is_file():
+            return c
+    raise RecordError(f"record.file: {name!r} not found (looked in "
+                      f"{', '.join(str(c) for c in candidates)})")
+
+
+def load_record(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """(t (s), elevation (m)) from a CSV with two numeric columns; lines starting with '#' and a
+    header line are skipped. Times are sorted and duplicated times averaged (digitized records
+    have both)."""
+    path = Path(path)
+    if not path.is_file():
+        raise RecordError(f"{path}: record file not found")
+    rows = []
+    for lineno, line in enumerate(path.read_text().splitlines(), 1):
+        s = line.strip()
+        if not s or s.startswith("#"):
+            continue
+        parts = [p.strip() for p in s.replace(";", ",").split(",")]
+        try:
+            vals = [float(p) for p in parts]
+        except ValueError:
+            if not rows:  # a header line
+                continue
+            raise RecordError(f"{path}:{lineno}: not two numbers: {s!r}") from None
+        if len(vals) != 2 or not all(np.isfinite(vals)):
+            raise RecordError(f"{path}:{lineno}: expected two finite numbers (t, eta), "
+                              f"got {s!r}")
+        rows.append(vals)
+    if len(rows) < 2:
+        raise RecordError(f"{path}: needs at least two data rows (t, eta)")
+    data = np.asarray(rows)
+    t, inverse = np.unique(data[:, 0], return_inverse=True)
+    eta = np.bincount(inverse, weights=data[:, 1]) / np.bincount(inverse)
+    return t, eta
+
+
+def compare(t_model, eta_model, t_record, eta_record, t_start: float = 0.0,
+            t_end: float | None = None) -> dict[str, float]:
+    """RMS error (m) and Pearson correlation of a model series interpolated at the record's
+    times, over the record points in [t_start, t_end] that the model covers."""
+    t_end = np.inf if t_end is None else t_end
+    m = (t_record >= t_start) & (t_record <= t_end) & (t_record >= t_model[0]) & \
+        (t_record <= t_model[-1])
+    if m.sum() < 2:
+        return dict(rms=float("nan"), correlation=float("nan"), points=int(m.sum()))
+    model = np.interp(t_record[m], t_model, eta_model)
+    err = model - eta_record[m]
+    return dict(rms=float(np.sqrt(np.mean(err**2))),
+                correlation=float(np.corrcoef(model, eta_record[m])[0, 1]),
+                points=int(m.sum()), t_start=float(t_record[m][0]), t_end=float(t_record[m][-1]))

@@ -1,0 +1,636 @@
+"""Scenes: the TOML scene format, loaded into frozen dataclasses and validated before any compute.
+
+A scene file has the tables ``[tank] [fluid] [surge] [pitch] [numerics] [probes] [sensors] [run]``
+and the optional ``[initial]`` and ``[record]`` tables. Every key, its type, default, unit and
+allowed range is declared once, in the ``field(...)`` metadata of the dataclasses below; the
+README's scene reference is written from the same declarations. Units are SI throughout
+(metres, seconds, kilograms, radians per second) except where a key's name says ``_deg``.
+
+Any problem is raised as :class:`SceneError`, whose message is one line that names the field
+(``section.key``) and says what is allowed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "SceneError",
+    "Scene",
+    "Tank",
+    "Fluid",
+    "Surge",
+    "Pitch",
+    "Numerics",
+    "Probes",
+    "Sensors",
+    "Initial",
+    "Record",
+    "RunControl",
+    "load_scene",
+    "scene_from_dict",
+    "scene_to_toml",
+    "natural_frequency",
+]
+
+
+class SceneError(ValueError):
+    """An invalid scene: the message names the field (``section.key``) and what is allowed."""
+
+
+def natural_frequency(mode: int, length: float, depth: float, gravity: float) -> float:
+    """Linear natural frequency omega_n (rad/s) of sloshing mode ``n`` (paper eq. 11).
+
+    omega_n^2 = g k_n tanh(k_n d), k_n = n pi / l.
+    """
+    k = mode * math.pi / length
+    return math.sqrt(gravity * k * math.tanh(k * depth))
+
+
+# --------------------------------------------------------------------------------------------
+# Field declarations. ``kind`` is one of: float, int, bool, str, floats (list of float),
+# points (list of [x, z]), center ("bottom" | "surface" | [x, z]).
+# --------------------------------------------------------------------------------------------
+
+
+def _f(kind: str, default: Any = dataclasses.MISSING, *, doc: str, unit: str = "",
+       lo: float | None = None, hi: float | None = None, lo_open: bool = False,
+       choices: tuple[str, ...] | None = None):
+    meta = dict(kind=kind, doc=doc, unit=unit, lo=lo, hi=hi, lo_open=lo_open, choices=choices)
+    if default is dataclasses.MISSING:
+        return field(metadata=meta)
+    if isinstance(default, list):
+        return field(default_factory=lambda d=default: tuple(d), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True)
+class Tank:
+    """Rectangular tank, tank-fixed frame: x from the left wall, z up from the bottom (m)."""
+
+    length: float = _f("float", doc="inner length l", unit="m", lo=0, lo_open=True)
+    height: float = _f("float", doc="inner height H", unit="m", lo=0, lo_open=True)
+    ceiling: bool = _f("bool", False, doc="closed tank: wall particles along z = H")
+
+
+@dataclass(frozen=True)
+class Fluid:
+    """Liquid at rest and level in the tank frame at t = 0."""
+
+    depth: float = _f("float", doc="still-water depth d", unit="m", lo=0, lo_open=True)
+    density: float = _f("float", 1000.0, doc="reference density rho0", unit="kg/m^3",
+                        lo=0, lo_open=True)
+    gravity: float = _f("float", 9.81, doc="gravitational acceleration g", unit="m/s^2",
+                        lo=0, lo_open=True)
+
+
+_START = ("sine", "rest")
+
+
+@dataclass(frozen=True)
+class Surge:
+    """Horizontal tank displacement along the inertial +x axis.
+
+    start = "sine": x_s = A sin(omega t + phase) (paper eq. 12).
+    start = "rest": x_s = A [cos(omega t + phase) - cos(phase)] (zero initial velocity for
+    phase 0). ``ramp`` > 0 multiplies the displacement by a smooth 0 -> 1 ramp over that time.
+    """
+
+    amplitude: float = _f("float", doc="surge amplitude A_s", unit="m", lo=0)
+    period: float | None = _f("float", None, doc="period T (one of period|frequency|"
+                              "frequency_ratio)", unit="s", lo=0, lo_open=True)
+    frequency: float | None = _f("float", None, doc="angular frequency omega", unit="rad/s",
+                                 lo=0, lo_open=True)
+    frequency_ratio: float | None = _f("float", None, doc="omega / omega1 (eq. 11)",
+                                       lo=0, lo_open=True)
+    phase_deg: float = _f("float", 0.0, doc="initial phase epsilon", unit="deg")
+    start: str = _f("str", "sine", doc="how the motion starts", choices=_START)
+    ramp: float = _f("float", 0.0, doc="ramp-up time (0 = none)", unit="s", lo=0)
+
+
+@dataclass(frozen=True)
+class Pitch:
+    """Rotation of the tank, counter-clockwise positive (the right wall rises), about ``center``.
+
+    theta = theta0 sin(omega t + phase) (paper eq. 13), or the "rest" form as for surge.
+    ``center`` is the tank-fixed rotation centre: "bottom" = (l/2, 0), "surface" = (l/2, d),
+    or an explicit [x, z] in tank coordinates (m).
+    """
+
+    amplitude_deg: float = _f("float", doc="pitch amplitude theta0", unit="deg", lo=0, hi=45)
+    period: float | None = _f("float", None, doc="period T", unit="s", lo=0, lo_open=True)
+    frequency: float | None = _f("float", None, doc="angular frequency omega", unit="rad/s",
+                                 lo=0, lo_open=True)
+    frequency_ratio: float | None = _f("float", None, doc="omega / omega1", lo=0, lo_open=True)
+    phase_deg: float = _f("float", 0.0, doc="initial phase epsilon", unit="deg")
+    center: str | tuple[float, float] = _f("center", "bottom",
+                                           doc='"bottom" | "surface" | [x, z]', unit="m")
+    start: str = _f("str", "sine", doc="how the motion starts", choices=_START)
+    ramp: float = _f("float", 0.0, doc="ramp-up time (0 = none)", unit="s", lo=0)
+
+
+@dataclass(frozen=True)
+class Numerics:
+    """Discretisation of the weakly-compressible SPH scheme."""
+
+    dx: float = _f("float", doc="initial particle spacing", unit="m", lo=0, lo_open=True)
+    h_over_dx: float = _f("float", 1.3, doc="smoothing length h / dx (kernel support 3h)",
+                          lo=0.9, hi=2.5)
+    sound_speed: float | None = _f("float", None, doc="artificial sound speed c0 "
+                                   "(or give mach)", unit="m/s", lo=0, lo_open=True)
+    mach: float | None = _f("float", None, doc="sqrt(g d) / c0 (default 0.1)", lo=0,
+                            hi=0.3, lo_open=True)
+    cfl: float = _f("float", 0.25, doc="dt = cfl * h / (1.1 c0), dt <= cfl sqrt(h / a_max)",
+                    lo=0, hi=0.5, lo_open=True)
+    dt: float | None = _f("float", None, doc="fixed time step (default: from cfl); "
+                          "rejected if above the CFL/force limits", unit="s", lo=0, lo_open=True)
+    alpha: float = _f("float", 0.01, doc="Monaghan artificial viscosity alpha (eq. 9)", lo=0)
+    beta: float = _f("float", 0.0, doc="Monaghan artificial viscosity beta (eq. 9)", lo=0)
+    balsara: bool = _f("bool", False, doc="Balsara switch on the artificial viscosity")
+    dtype: str = _f("str", "float32", doc="floating-point precision",
+                    choices=("float32", "float64"))
+    skin: float = _f("float", 0.5, doc="neighbour-list skin in units of dx", lo=0, hi=3,
+                     lo_open=True)
+    wall_layers: int = _f("int", 0, doc="layers of wall particles (0 = enough to cover 3h)",
+                          lo=0, hi=12)
+
+
+@dataclass(frozen=True)
+class Probes:
+    """Wave probes: vertical lines fixed to the tank at distance x from the left wall."""
+
+    x: tuple[float, ...] = _f("floats", [0.05], doc="probe positions from the left wall",
+                              unit="m")
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """Pressure sensors on the walls, bottom or ceiling (tank coordinates)."""
+
+    positions: tuple[tuple[float, float], ...] = _f("points", [], doc="[[x, z], ...] on a "
+                                                    "wall, the bottom or the ceiling", unit="m")
+
+
+@dataclass(frozen=True)
+class Initial:
+    """Initial free surface: z = d + a cos(n pi x / l) (a standing mode-n wave at rest)."""
+
+    surface_mode: int = _f("int", 1, doc="mode number n of the initial surface", lo=1, hi=20)
+    surface_amplitude: float = _f("float", 0.0, doc="amplitude a of the initial surface",
+                                  unit="m")
+
+
+@dataclass(frozen=True)
+class Record:
+    """A measured probe record to compare against (plots, RMS error, correlation)."""
+
+    file: str = _f("str", "", doc="CSV of t_s, eta_m; a bare name is looked up beside the "
+                   "scene, then in the package data")
+    probe: int = _f("int", 0, doc="index of the probe in [probes] x the record belongs to",
+                    lo=0)
+    t_start: float = _f("float", 0.0, doc="start of the comparison window", unit="s", lo=0)
+    t_end: float | None = _f("float", None, doc="end of the comparison window "
+                             "(default: end of record)", unit="s", lo=0)
+
+
+@dataclass(frozen=True)
+class RunControl:
+    """How long to run and how often to write."""
+
+    duration: float = _f("float", doc="simulated time", unit="s", lo=0, lo_open=True)
+    output_interval: float = _f("float", 0.02, doc="probe and sensor sampling interval",
+                                unit="s", lo=0, lo_open=True)
+    snapshot_interval: float = _f("float", 0.0, doc="particle snapshot interval (0 = start "
+                                  "and end only)", unit="s", lo=0)
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A whole scene. Build one with :func:`load_scene` or :func:`scene_from_dict`."""
+
+    name: str
+    model: str
+    tank: Tank
+    fluid: Fluid
+    numerics: Numerics
+    run: RunControl
+    probes: Probes = field(default_factory=lambda: Probes())
+    sensors: Sensors = field(default_factory=lambda: Sensors())
+    surge: Surge | None = None
+    pitch: Pitch | None = None
+    initial: Initial | None = None
+    record: Record | None = None
+    source: str | None = None  # path of the TOML file the scene came from, if any
+
+    # ---- derived quantities (SI units) ------------------------------------------------------
+    @property
+    def omega1(self) -> float:
+        """Lowest natural frequency omega_1 (rad/s), eq. (11)."""
+        return natural_frequency(1, self.tank.length, self.fluid.depth, self.fluid.gravity)
+
+    def motion_frequency(self, motion: Surge | Pitch) -> float:
+        """Angular frequency (rad/s) of a surge or pitch table, whichever key it was given by."""
+        if motion.frequency is not None:
+            return motion.frequency
+        if motion.period is not None:
+            return 2.0 * math.pi / motion.period
+        return motion.frequency_ratio * self.omega1
+
+    @property
+    def smoothing_length(self) -> float:
+        """h (m)."""
+        return self.numerics.h_over_dx * self.numerics.dx
+
+    @property
+    def sound_speed(self) -> float:
+        """Artificial sound speed c0 (m/s): given, or sqrt(g d) / mach (mach default 0.1)."""
+        if self.numerics.sound_speed is not None:
+            return self.numerics.sound_speed
+        mach = self.numerics.mach if self.numerics.mach is not None else 0.1
+        return math.sqrt(self.fluid.gravity * self.fluid.depth) / mach
+
+    @property
+    def wall_layers(self) -> int:
+        """Wall particle layers: enough to cover the kernel support 3h (PHYSICS_NOTES s.1)."""
+        if self.numerics.wall_layers:
+            return self.numerics.wall_layers
+        return int(math.ceil(3.0 * self.numerics.h_over_dx - 1e-9))
+
+    @property
+    def pitch_center(self) -> tuple[float, float]:
+        """Tank-fixed rotation centre (x, z) in m."""
+        if self.pitch is None:
+            return (0.5 * self.tank.length, 0.0)
+        c = self.pitch.center
+        if c == "bottom":
+            return (0.5 * self.tank.length, 0.0)
+        if c == "surface":
+            return (0.5 * self.tank.length, self.fluid.depth)
+        return (float(c[0]), float(c[1]))
+
+    def replace(self, **overrides: Any) -> Scene:
+        """A copy with dotted-key overrides applied and re-validated, e.g.
+        ``scene.replace(**{"numerics.dx": 0.04})``."""
+        data = scene_to_dict(self)
+        for key, value in overrides.items():
+            _set_dotted(data, key, value)
+        return scene_from_dict(data, source=self.source)
+
+
+_SECTIONS: dict[str, type] = {
+    "tank": Tank,
+    "fluid": Fluid,
+    "surge": Surge,
+    "pitch": Pitch,
+    "numerics": Numerics,
+    "probes": Probes,
+    "sensors": Sensors,
+    "initial": Initial,
+    "record": Record,
+    "run": RunControl,
+}
+_REQUIRED_SECTIONS = ("tank", "fluid", "numerics", "run")
+MODELS = ("sph",)
+
+
+# --------------------------------------------------------------------------------------------
+# Parsing and validation
+# --------------------------------------------------------------------------------------------
+
+
+def _fail(name: str, msg: str) -> SceneError:
+    return SceneError(f"{name}: {msg}")
+
+
+def _unknown(name: str, key: str, allowed: list[str]) -> SceneError:
+    close = difflib.get_close_matches(key, allowed, n=1)
+    hint = f" (did you mean '{close[0]}'?)" if close else ""
+    where = f"{name}.{key}" if name else key
+    return SceneError(f"{where}: unknown key{hint}; allowed: {', '.join(allowed)}")
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def _check_range(name: str, v: float, meta: dict) -> None:
+    if not math.isfinite(v):
+        raise _fail(name, f"must be a finite number (got {v})")
+    lo, hi, lo_open = meta["lo"], meta["hi"], meta["lo_open"]
+    unit = f" {meta['unit']}" if meta["unit"] else ""
+    if lo is not None and (v <= lo if lo_open else v < lo):
+        rel = ">" if lo_open else ">="
+        raise _fail(name, f"must be {rel} {lo:g}{unit} (got {v:g})")
+    if hi is not None and v > hi:
+        raise _fail(name, f"must be <= {hi:g}{unit} (got {v:g})")
+
+
+def _parse_value(name: str, v: Any, meta: dict) -> Any:
+    kind = meta["kind"]
+    if kind == "float":
+        if not _is_number(v):
+            raise _fail(name, f"must be a number (got {type(v).__name__} {v!r})")
+        v = float(v)
+        _check_range(name, v, meta)
+        return v
+    if kind == "int":
+        if not isinstance(v, int) or isinstance(v, bool):
+            raise _fail(name, f"must be an integer (got {type(v).__name__} {v!r})")
+        _check_range(name, v, meta)
+        return v
+    if kind == "bool":
+        if not isinstance(v, bool):
+            raise _fail(name, f"must be true or false (got {type(v).__name__} {v!r})")
+        return v
+    if kind == "str":
+        if not isinstance(v, str):
+            raise _fail(name, f"must be a string (got {type(v).__name__} {v!r})")
+        if meta["choices"] and v not in meta["choices"]:
+            allowed = " | ".join(f'"{c}"' for c in meta["choices"])
+            raise _fail(name, f"must be one of {allowed} (got {v!r})")
+        return v
+    if kind == "floats":
+        if not isinstance(v, list | tuple) or not all(_is_number(x) for x in v):
+            raise _fail(name, f"must be a list of numbers (got {v!r})")
+        return tuple(float(x) for x in v)
+    if kind == "points":
+        ok = isinstance(v, list | tuple) and all(
+            isinstance(p, list | tuple) and len(p) == 2 and all(_is_number(c) for c in p)
+            for p in v)
+        if not ok:
+            raise _fail(name, f"must be a list of [x, z] pairs of numbers (got {v!r})")
+        return tuple((float(p[0]), float(p[1])) for p in v)
+    if kind == "center":
+        if isinstance(v, str):
+            if v not in ("bottom", "surface"):
+                raise _fail(name, f'must be "bottom", "surface" or [x, z] (got {v!r})')
+            return v
+        if isinstance(v, list | tuple) and len(v) == 2 and all(_is_number(c) for c in v):
+            return (float(v[0]), float(v[1]))
+        raise _fail(name, f'must be "bottom", "surface" or [x, z] (got {v!r})')
+    raise AssertionError(kind)
+
+
+def _parse_section(section: str, cls: type, raw: Any):
+    if not isinstance(raw, dict):
+        raise _fail(section, f"must be a table [{section}] (got {type(raw).__name__})")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for key in raw:
+        if key not in fields:
+            raise _unknown(section, key, list(fields))
+    values = {}
+    for name, f in fields.items():
+        full = f"{section}.{name}"
+        if name in raw:
+            values[name] = _parse_value(full, raw[name], f.metadata)
+        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise _fail(full, f"is required ({f.metadata['doc']})")
+    return cls(**values)
+
+
+def scene_from_dict(data: dict[str, Any], source: str | None = None) -> Scene:
+    """Validate a scene given as nested dicts (the parsed TOML) and return a :class:`Scene`."""
+    if not isinstance(data, dict):
+        raise SceneError("scene: must be a table of sections")
+    top_allowed = ["name", "model", *_SECTIONS]
+    for key in data:
+        if key not in top_allowed:
+            raise _unknown("", key, top_allowed)
+    name = data.get("name", Path(source).stem if source else "scene")
+    if not isinstance(name, str) or not name or any(c in name for c in "/\\\0"):
+        raise _fail("name", f"must be a non-empty string without '/' (got {name!r})")
+    model = data.get("model", "sph")
+    if model not in MODELS:
+        allowed = " | ".join(f'"{m}"' for m in MODELS)
+        raise _fail("model", f"must be one of {allowed} (got {model!r})")
+    for sec in _REQUIRED_SECTIONS:
+        if sec not in data:
+            raise _fail(sec, f"section [{sec}] is required")
+    parsed = {sec: _parse_section(sec, cls, data[sec]) for sec, cls in _SECTIONS.items()
+              if sec in data}
+    scene = Scene(name=name, model=model, source=source, **parsed)
+    _check_consistency(scene)
+    return scene
+
+
+def _check_motion(scene: Scene, sec: str, m: Surge | Pitch) -> None:
+    given = [k for k in ("period", "frequency", "frequency_ratio") if getattr(m, k) is not None]
+    if len(given) != 1:
+        raise _fail(f"{sec}.frequency", "give exactly one of period | frequency (rad/s) | "
+                    f"frequency_ratio (got {', '.join(given) if given else 'none'})")
+    if m.ramp > scene.run.duration:
+        raise _fail(f"{sec}.ramp", f"must not exceed run.duration = {scene.run.duration:g} s")
+
+
+def _check_consistency(s: Scene) -> None:
+    """Checks that involve more than one field. Order: geometry, motion, numerics, output."""
+    tank, fluid, num = s.tank, s.fluid, s.numerics
+    if fluid.depth >= tank.height:
+        raise _fail("fluid.depth", f"must be below tank.height = {tank.height:g} m "
+                    f"(got {fluid.depth:g})")
+    if s.surge is not None:
+        _check_motion(s, "surge", s.surge)
+    if s.pitch is not None:
+        _check_motion(s, "pitch", s.pitch)
+        if isinstance(s.pitch.center, tuple):
+            cx, cz = s.pitch.center
+            span = 10 * max(tank.length, tank.height)
+            if abs(cx) > span or abs(cz) > span:
+                raise _fail("pitch.center", f"must lie within {span:g} m of the tank "
+                            f"(got [{cx:g}, {cz:g}])")
+    # Resolution: enough particles across the depth and the length for the kernel.
+    if fluid.depth / num.dx < 4:
+        raise _fail("numerics.dx", f"must give at least 4 particles across fluid.depth = "
+                    f"{fluid.depth:g} m (dx <= {fluid.depth / 4:g}; got {num.dx:g})")
+    if tank.length / num.dx < 8:
+        raise _fail("numerics.dx", f"must give at least 8 particles along tank.length = "
+                    f"{tank.length:g} m (dx <= {tank.length / 8:g}; got {num.dx:g})")
+    n_fluid_est = (tank.length / num.dx) * (fluid.depth / num.dx)
+    if n_fluid_est > 5e6:
+        raise _fail("numerics.dx", f"gives ~{n_fluid_est:.3g} fluid particles; at most 5e6 "
+                    "are supported")
+    if num.sound_speed is not None and num.mach is not None:
+        raise _fail("numerics.sound_speed", "give sound_speed or mach, not both")
+    if s.initial is not None:
+        a = s.initial.surface_amplitude
+        if abs(a) >= min(fluid.depth, tank.height - fluid.depth):
+            raise _fail("initial.surface_amplitude", "must be smaller than the depth and "
+                        f"the headroom (|a| < {min(fluid.depth, tank.height - fluid.depth):g} m)")
+    # Probes and sensors inside the tank.
+    for i, x in enumerate(s.probes.x):
+        if not 0.0 < x < tank.length:
+            raise _fail(f"probes.x[{i}]", f"must lie inside the tank, 0 < x < {tank.length:g} m "
+                        f"(got {x:g})")
+    tol = 1e-9 + 1e-6 * max(tank.length, tank.height)
+    for i, (x, z) in enumerate(s.sensors.positions):
+        name = f"sensors.positions[{i}]"
+        if not (-tol <= x <= tank.length + tol and -tol <= z <= tank.height + tol):
+            raise _fail(name, f"[{x:g}, {z:g}] lies outside the tank "
+                        f"[0, {tank.length:g}] x [0, {tank.height:g}] m")
+        on_side = abs(x) <= tol or abs(x - tank.length) <= tol
+        on_bottom = abs(z) <= tol
+        on_top = abs(z - tank.height) <= tol
+        if on_top and not on_side and not tank.ceiling:
+            raise _fail(name, "lies on the ceiling but tank.ceiling = false")
+        if not (on_side or on_bottom or on_top):
+            raise _fail(name, f"[{x:g}, {z:g}] must lie on a wall (x = 0 or {tank.length:g}), "
+                        f"the bottom (z = 0) or the ceiling (z = {tank.height:g})")
+    # Output timing.
+    run = s.run
+    if run.output_interval > run.duration:
+        raise _fail("run.output_interval", f"must not exceed run.duration = {run.duration:g} s")
+    n_out = run.duration / run.output_interval
+    if abs(n_out - round(n_out)) > 1e-6 * n_out:
+        raise _fail("run.duration", f"must be a whole number of run.output_interval = "
+                    f"{run.output_interval:g} s (got {run.duration:g} s)")
+    if run.snapshot_interval:
+        k = run.snapshot_interval / run.output_interval
+        if abs(k - round(k)) > 1e-6 * k or round(k) < 1:
+            raise _fail("run.snapshot_interval", "must be 0 or a whole multiple of "
+                        f"run.output_interval = {run.output_interval:g} s "
+                        f"(got {run.snapshot_interval:g})")
+    if s.record is not None:
+        if not s.record.file:
+            raise _fail("record.file", "is required in a [record] table")
+        if s.record.probe >= len(s.probes.x):
+            raise _fail("record.probe", f"must index one of the {len(s.probes.x)} probes "
+                        f"(got {s.record.probe})")
+    # Time step: a fixed dt must satisfy the CFL and force conditions.
+    from jaxslosh.integrate import time_step_limit  # local import: no cycle at module load
+
+    limit = time_step_limit(s)
+    if num.dt is not None and num.dt > limit * (1 + 1e-9):
+        raise _fail("numerics.dt", f"{num.dt:g} s exceeds the stability limit {limit:.3g} s "
+                    "(CFL and force conditions); lower it or leave it out")
+
+
+def _set_dotted(data: dict, key: str, value: Any) -> None:
+    parts = key.split(".")
+    if len(parts) == 1:
+        data[key] = value
+        return
+    if len(parts) != 2 or not all(parts):
+        raise SceneError(f"{key}: overrides take the form section.key=value")
+    sec, name = parts
+    if sec not in _SECTIONS:
+        raise _unknown("", sec, list(_SECTIONS))
+    table = data.setdefault(sec, {})
+    if not isinstance(table, dict):
+        raise _fail(sec, "must be a table")
+    if value is None:
+        table.pop(name, None)
+    else:
+        table[name] = value
+        # Setting one way of giving a frequency or a sound speed replaces the others.
+        exclusive = [("period", "frequency", "frequency_ratio"), ("sound_speed", "mach")]
+        for group in exclusive:
+            if name in group:
+                for other in group:
+                    if other != name:
+                        table.pop(other, None)
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Parse one ``section.key=value`` command-line override; the value is read as TOML
+    (so ``0.04``, ``true``, ``[0.05, 1.0]``, ``"rest"``), or taken as a bare string."""
+    if "=" not in text:
+        raise SceneError(f"--set {text}: expected section.key=value")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return key, value
+
+
+def load_scene(path: str | Path, overrides: dict[str, Any] | list[str] | None = None) -> Scene:
+    """Load and validate a TOML scene file.
+
+    ``overrides`` is a mapping ``{"section.key": value}`` or a list of ``"section.key=value"``
+    strings (as given to ``jaxslosh run --set``). Raises :class:`SceneError` on any problem.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise SceneError(f"{path}: scene file not found")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"{path}: not valid TOML ({exc})") from None
+    if isinstance(overrides, list | tuple):
+        overrides = dict(parse_override(o) for o in overrides)
+    for key, value in (overrides or {}).items():
+        _set_dotted(data, key, value)
+    return scene_from_dict(data, source=str(path))
+
+
+# --------------------------------------------------------------------------------------------
+# Writing a scene back as TOML (the resolved scene stored in results.h5)
+# --------------------------------------------------------------------------------------------
+
+
+def scene_to_dict(scene: Scene) -> dict[str, Any]:
+    """The scene as nested dicts of TOML values (unset optional keys left out)."""
+    out: dict[str, Any] = {"name": scene.name, "model": scene.model}
+    for sec in _SECTIONS:
+        obj = getattr(scene, sec)
+        if obj is None:
+            continue
+        table = {}
+        for f in dataclasses.fields(obj):
+            v = getattr(obj, f.name)
+            if v is None:
+                continue
+            if isinstance(v, tuple):
+                v = [list(p) if isinstance(p, tuple) else p for p in v]
+            table[f.name] = v
+        out[sec] = table
+    return out
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(type(v))
+
+
+def scene_to_toml(scene: Scene) -> str:
+    """The resolved scene (defaults filled in) as TOML text that :func:`load_scene` reads back."""
+    data = scene_to_dict(scene)
+    lines = [f"name = {_toml_value(data.pop('name'))}", f"model = {_toml_value(data.pop('model'))}"]
+    for sec, table in data.items():
+        lines.append(f"\n[{sec}]")
+        lines.extend(f"{k} = {_toml_value(v)}" for k, v in table.items())
+    return "\n".join(lines) + "\n"
+
+
+def reference_markdown() -> str:
+    """A Markdown table of every scene key (for the README), from the declarations above."""
+    rows = ["| key | type | default | unit | meaning |", "|---|---|---|---|---|"]
+    for sec, cls in _SECTIONS.items():
+        for f in dataclasses.fields(cls):
+            m = f.metadata
+            if f.default is not dataclasses.MISSING:
+                d = "—" if f.default is None else _toml_value(f.default)
+            elif f.default_factory is not dataclasses.MISSING:
+                d = _toml_value([list(p) if isinstance(p, tuple) else p
+                                 for p in f.default_factory()])
+            else:
+                d = "required"
+            kind = m["kind"] if not m["choices"] else " \\| ".join(m["choices"])
+            rows.append(f"| `{sec}.{f.name}` | {kind} | {d} | {m['unit']} | {m['doc']} |")
+    return "\n".join(rows)

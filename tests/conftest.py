@@ -1,0 +1,6 @@
+"""Shared fixtures; the small test scenes live in helpers.py."""
+
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(__file__))

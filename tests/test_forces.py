@@ -1,0 +1,62 @@
+"""Pair forces (eqs. 7-9): antisymmetry, so internal forces conserve momentum to round-off."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxslosh.forces import (
+    SPHParams,
+    balsara_switch,
+    density_from_pressure,
+    momentum_rate,
+    pressure_from_density,
+    sound_speed_at,
+    velocity_gradients,
+)
+
+
+def _cloud(n=120, seed=0, h=0.026):
+    rng = np.random.default_rng(seed)
+    pos = jnp.asarray(rng.uniform(0, 0.2, (n, 2)))
+    vel = jnp.asarray(rng.normal(0, 0.5, (n, 2)))
+    rho = jnp.asarray(1000 * (1 + rng.uniform(-0.01, 0.01, n)))
+    mass = jnp.asarray(1000 * 0.02**2 * (1 + rng.uniform(-0.1, 0.1, n)))
+    idx = np.array([[j for j in range(n) if j != i] for i in range(n)])
+    return pos, vel, rho, mass, jnp.asarray(idx)
+
+
+@pytest.mark.parametrize("balsara", [False, True])
+def test_internal_forces_sum_to_zero(balsara):
+    pos, vel, rho, mass, idx = _cloud()
+    params = SPHParams(h=jnp.asarray(0.026), rho0=jnp.asarray(1000.0), c0=jnp.asarray(20.0),
+                       alpha=jnp.asarray(0.1), beta=jnp.asarray(0.2), balsara=balsara)
+    p = pressure_from_density(rho, params)
+    mask = jnp.ones(idx.shape, bool)
+    pos_j, vel_j, rho_j, p_j, m_j = pos[idx], vel[idx], rho[idx], p[idx], mass[idx]
+    if balsara:
+        div, curl = velocity_gradients(pos, vel, rho, pos_j, vel_j, m_j, mask, params.h)
+        sw = balsara_switch(div, curl, sound_speed_at(rho, params), params.h)
+        sw_j = sw[idx]
+    else:
+        sw = sw_j = None
+    acc = momentum_rate(pos, vel, rho, p, sw, pos_j, vel_j, rho_j, p_j, m_j, sw_j, mask, params)
+    total = jnp.sum(mass[:, None] * acc, axis=0)
+    scale = jnp.sum(jnp.abs(mass[:, None] * acc))
+    # Pairwise antisymmetric terms cancel exactly; float64 round-off over ~14000 pairs: ~1e-13.
+    assert float(jnp.max(jnp.abs(total))) < 1e-12 * float(scale)
+    assert float(scale) > 0
+
+
+def test_equation_of_state_round_trip_and_sound_speed():
+    params = SPHParams(h=jnp.asarray(0.02), rho0=jnp.asarray(1000.0), c0=jnp.asarray(24.0),
+                       alpha=jnp.asarray(0.0), beta=jnp.asarray(0.0))
+    rho = jnp.linspace(990.0, 1010.0, 11)
+    p = pressure_from_density(rho, params)
+    np.testing.assert_allclose(np.asarray(density_from_pressure(p, params)), np.asarray(rho),
+                               rtol=1e-12)
+    # c^2 = dp/drho (Tait): compare with a central difference.
+    eps = 1e-4
+    dp = (pressure_from_density(rho + eps, params) - pressure_from_density(rho - eps, params))
+    np.testing.assert_allclose(np.asarray(sound_speed_at(rho, params)) ** 2,
+                               np.asarray(dp / (2 * eps)), rtol=1e-7)
+    assert float(pressure_from_density(jnp.asarray(1000.0), params)) == 0.0

@@ -1,0 +1,69 @@
+"""Still water and free sloshing: the scheme against exact statics and linear theory (eq. 11)."""
+
+import math
+
+import numpy as np
+import pytest
+
+import jaxslosh
+from helpers import make_scene
+from jaxslosh.scene import natural_frequency
+
+
+@pytest.fixture(scope="module")
+def still_water(tmp_path_factory):
+    # 0.8 m x 0.3 m of water at dx = 0.025 (384 particles), 2 s: about 4600 steps.
+    scene = make_scene(sensors={"positions": [[0.4, 0.0]]},
+                       run={"duration": 2.0, "output_interval": 0.05, "snapshot_interval": 1.0})
+    out = tmp_path_factory.mktemp("still")
+    return scene, jaxslosh.run(scene, out=out, progress=False, plot=False)
+
+
+def test_still_water_stays_still(still_water):
+    scene, res = still_water
+    g, d, rho0 = scene.fluid.gravity, scene.fluid.depth, scene.fluid.density
+    # Over the last second (the first layer settles in the first fraction of a second).
+    late = res.probe_time >= 1.0
+    assert res.health["max_speed"][late].max() < 0.01 * math.sqrt(g * d)
+    assert res.health["max_density_error"].max() < 0.01
+    assert res.health["particles_outside"].max() == 0
+    # Bottom pressure from the eq. (17) sensor against rho g d.
+    p_bottom = res.pressure[late, 0]
+    assert np.all(np.abs(p_bottom / (rho0 * g * d) - 1.0) < 0.03)
+    # The free surface stays level to a fraction of a particle spacing.
+    assert np.abs(res.elevation[late, 0]).max() < 0.25 * scene.numerics.dx
+
+
+def test_mass_is_exact(still_water):
+    scene, res = still_water
+    from jaxslosh.particles import initial_fluid
+
+    init = initial_fluid(scene)
+    last = res.snapshot(-1)
+    assert last["position"].shape == init.position.shape  # no particle created or lost
+    x, z = last["position"][:, 0], last["position"][:, 1]
+    assert np.all((x > 0) & (x < scene.tank.length) & (z > 0))
+    # Particle masses are constants of the scheme; the total equals rho0-based hydrostatic mass.
+    total = init.mass.sum()
+    expected = scene.fluid.density * scene.tank.length * scene.fluid.depth
+    assert abs(total / expected - 1.0) < 0.01  # hydrostatic compression is < 1 %
+
+
+def test_free_sloshing_period_matches_linear_theory(tmp_path):
+    # Mode-1 standing wave of amplitude 5 mm (k a = 0.016: linear) in a 1 m tank, d = 0.5 m,
+    # dx = 0.025 (800 particles), 3.6 s ~ 3 periods. The period is the mean spacing of the
+    # up-crossings of the probe signal at x = 0.05 m, interpolated linearly between samples.
+    scene = make_scene(tank={"length": 1.0, "height": 0.8}, fluid={"depth": 0.5},
+                       initial={"surface_mode": 1, "surface_amplitude": 0.005},
+                       numerics={"dtype": "float32"},
+                       run={"duration": 3.6, "output_interval": 0.01})
+    res = jaxslosh.run(scene, out=tmp_path, progress=False, plot=False)
+    t, e = res.probe_time, res.elevation[:, 0] - res.elevation[:, 0].mean()
+    up = np.nonzero((e[:-1] < 0) & (e[1:] >= 0))[0]
+    crossings = t[up] - e[up] * (t[up + 1] - t[up]) / (e[up + 1] - e[up])
+    assert len(crossings) >= 2
+    period = np.diff(crossings).mean()
+    expected = 2 * math.pi / natural_frequency(1, 1.0, 0.5, 9.81)
+    assert abs(period / expected - 1.0) < 0.02
+    # It starts at the crest: the first sample is close to +a (the probe is near the wall).
+    assert abs(res.elevation[0, 0] - 0.005 * math.cos(math.pi * 0.05)) < 0.0015

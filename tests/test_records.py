@@ -1,0 +1,42 @@
+"""Reference records: loading the shipped Faltinsen record, malformed files, metrics."""
+
+import numpy as np
+import pytest
+
+from jaxslosh.records import RecordError, compare, load_record, resolve_record
+
+
+def test_shipped_record_is_sorted_and_deduplicated():
+    t, eta = load_record(resolve_record("faltinsen2000_fig7_T1.3_probe.csv"))
+    assert np.all(np.diff(t) > 0)
+    assert 160 <= len(t) <= 171 and t[0] > 0 and t[-1] < 10.0
+    assert 0.05 < eta.max() < 0.15 and -0.12 < eta.min() < -0.03  # a sloshing record in metres
+
+
+@pytest.mark.parametrize("text,match", [
+    ("t,eta\n0.1,0.2\n0.2,abc\n", "not two numbers"),
+    ("t,eta\n0.1,0.2,0.3\n0.2,0.1\n", "expected two finite numbers"),
+    ("t,eta\n0.1,0.2\n", "at least two"),
+    ("t,eta\n0.1,nan\n0.2,0.1\n", "finite"),
+])
+def test_malformed_record_names_the_line(tmp_path, text, match):
+    p = tmp_path / "rec.csv"
+    p.write_text(text)
+    with pytest.raises(RecordError, match=match):
+        load_record(p)
+
+
+def test_missing_record():
+    with pytest.raises(RecordError, match="not found"):
+        resolve_record("no_such_record.csv")
+
+
+def test_metrics_on_known_series():
+    t = np.linspace(0, 10, 1001)
+    model = 0.05 * np.sin(2 * t)
+    t_rec = np.linspace(0.05, 9.95, 200)
+    m = compare(t, model, t_rec, 0.05 * np.sin(2 * t_rec) + 0.01)
+    assert m["rms"] == pytest.approx(0.01, rel=1e-3)      # constant offset: RMS = offset
+    assert m["correlation"] == pytest.approx(1.0, abs=1e-6)
+    window = compare(t, model, t_rec, 0.05 * np.sin(2 * t_rec), t_start=5.0)
+    assert window["t_start"] >= 5.0
