@@ -163,18 +163,39 @@ def _health_failure(health: dict, times: np.ndarray, steps: np.ndarray
 
 def run(scene: Scene, out: str | Path | None = None, progress: bool = True,
         plot: bool = True, neighbor_capacity: int | None = None):
-    """Run a scene and write ``out/results.h5`` (default ``runs/<name>/``) and its plot.
+    """Run a scene with its model and write ``out/results.h5`` (default ``runs/<name>/``) and
+    its plot ``out/probes.png``.
 
-    Returns the :class:`~jaxslosh.io.Results`. Raises :class:`SimulationError` if the run goes
-    bad; what was written before stays in the file, whose ``status`` attribute says why.
-    ``neighbor_capacity`` fixes the initial neighbour slots per particle (default automatic;
-    a small value exercises the overflow recovery, which grows it as needed).
+    ``scene.model`` is "sph", "linear", "second_order" (:mod:`jaxslosh.modal`) or "auto" (the
+    cheapest adequate one, chosen by :func:`jaxslosh.modal.choose_model` from the linear
+    solution; the choice and its reason are printed and stored as attributes ``model`` and
+    ``model_reason``). Returns the :class:`~jaxslosh.io.Results`. Raises
+    :class:`SimulationError` if an SPH run goes bad; what was written before stays in the file,
+    whose ``status`` attribute says why. ``neighbor_capacity`` fixes the initial neighbour
+    slots per particle (default automatic; a small value exercises the overflow recovery).
     """
+    from jaxslosh.modal import choose_model, run_modal
+
+    choice = None
+    if scene.model == "auto":
+        choice = choose_model(scene)
+        if progress:
+            print(f"{scene.name}: model = auto chose {choice['reason']}")
+    model = scene.model if choice is None else choice["model"]
+    if model in ("linear", "second_order"):
+        return run_modal(scene, out, progress=progress, plot=plot, choice=choice)
+    return _run_sph(scene, out, progress, plot, neighbor_capacity, choice)
+
+
+def _run_sph(scene: Scene, out, progress: bool, plot: bool, neighbor_capacity, choice):
     out = Path(out) if out is not None else Path("runs") / scene.name
     sim = make_simulation(scene)
     sys = sim.system
     params = sys.params
-    writer = ResultsWriter(out / "results.h5", _attrs(sim), scene.probes.x,
+    attrs = _attrs(sim)
+    if choice is not None:
+        attrs.update(model="sph", model_requested="auto", model_reason=choice["reason"])
+    writer = ResultsWriter(out / "results.h5", attrs, scene.probes.x,
                            np.asarray(scene.sensors.positions).reshape(-1, 2), sys.wall_position)
     chunk_fn = jax.jit(sim.chunk)
     measure_fn = jax.jit(sim.measure)

@@ -17,6 +17,7 @@ Layout (SI units; T output times, P probes, S sensors, Nf fluid and Nw wall part
     health/max_speed  (T,)     m/s, tank frame
     health/particles_outside (T,)  fluid particles outside the tank walls
     health/rebuilds   (T,)     neighbour-list rebuilds in the interval ending at that time
+                               (SPH only: the modal models write no health group)
     snapshots/<k>/    position (Nf, 2) m, velocity (Nf, 2) m/s, density (Nf,) kg/m^3,
                       pressure (Nf,) Pa; attrs time (s), step
 """
@@ -44,7 +45,7 @@ class ResultsWriter:
     keeps everything written before it."""
 
     def __init__(self, path: Path, attrs: dict[str, Any], probe_x, sensor_positions,
-                 wall_positions):
+                 wall_positions, groups: tuple[str, ...] = ("probes", "sensors", "health")):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.file = h5py.File(self.path, "w")
@@ -57,12 +58,14 @@ class ResultsWriter:
         f.create_dataset("probes/x", data=np.asarray(probe_x, float).reshape(p))
         f.create_dataset("sensors/position", data=np.asarray(sensor_positions, float).reshape(s, 2))
         f.create_dataset("walls/position", data=np.asarray(wall_positions, float))
-        for group in ("probes", "sensors", "health"):
+        self.groups = groups
+        for group in groups:
             f.create_dataset(f"{group}/time", shape=(0,), maxshape=(None,), dtype="f8")
         f.create_dataset("probes/elevation", shape=(0, p), maxshape=(None, p), dtype="f8")
         f.create_dataset("sensors/pressure", shape=(0, s), maxshape=(None, s), dtype="f8")
-        for name in _SERIES["health"]:
-            f.create_dataset(f"health/{name}", shape=(0,), maxshape=(None,), dtype="f8")
+        if "health" in groups:
+            for name in _SERIES["health"]:
+                f.create_dataset(f"health/{name}", shape=(0,), maxshape=(None,), dtype="f8")
         f.create_group("snapshots")
         f.flush()
         self.n_snapshots = 0
@@ -71,7 +74,7 @@ class ResultsWriter:
         """Append rows: ``series`` maps "group/name" to arrays with a leading time axis."""
         time = np.asarray(time, float)
         n = len(time)
-        for group in ("probes", "sensors", "health"):
+        for group in self.groups:
             _extend(self.file[f"{group}/time"], time)
         for key, rows in series.items():
             ds = self.file[key]
@@ -128,7 +131,7 @@ class Results:
 
     def snapshot(self, k: int) -> dict[str, np.ndarray]:
         """Snapshot ``k`` (negative counts from the end) as a dict of arrays plus ``time``."""
-        with h5py.File(self.path, "r") as f:
+        with h5py.File(self.path, "r", locking=False) as f:
             names = sorted(f["snapshots"])
             g = f["snapshots"][names[k]]
             out = {name: g[name][()] for name in g}
@@ -143,9 +146,10 @@ def load_results(path: str | Path) -> Results:
         path = path / "results.h5"
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no results file")
-    with h5py.File(path, "r") as f:
+    # No file lock: a run in progress can be read (it flushes after every chunk).
+    with h5py.File(path, "r", locking=False) as f:
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
-        health = {k: f["health"][k][()] for k in f["health"]}
+        health = {k: f["health"][k][()] for k in f["health"]} if "health" in f else {}
         snaps = sorted(f["snapshots"])
         snap_t = np.array([f["snapshots"][s].attrs["time"] for s in snaps])
         return Results(

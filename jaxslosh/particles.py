@@ -27,12 +27,11 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from jaxslosh.boundaries import lattice_spacing, wall_particles
 from jaxslosh.forces import GAMMA
 from jaxslosh.motion import make_motion
+from jaxslosh.potential import solve_wall_potential
 from jaxslosh.scene import Scene
 
 __all__ = ["FluidInit", "initial_fluid", "walls", "impulsive_velocity"]
@@ -100,60 +99,12 @@ def impulsive_velocity(scene: Scene, pos: np.ndarray, cells: np.ndarray,
     surge_u, rate, center = _tank_velocity_at_start(scene)
     if not np.any(surge_u) and rate == 0.0:
         return np.zeros_like(pos)
-    sx, sz = spacing
 
     def tank_velocity(x, z):
         # U(r) = surge velocity + rate * (-(z - zc), x - xc): rigid tank velocity, tank axes.
         return (surge_u[0] - rate * (z - center[1]), surge_u[1] + rate * (x - center[0]))
 
-    n = len(cells)
-    index = -np.ones(cells.max(axis=0) + 2, dtype=np.int64)
-    index[cells[:, 0], cells[:, 1]] = np.arange(n)
-    rows, cols, vals = [], [], []
-    rhs = np.zeros(n)
-    diag = np.zeros(n)
-    i, k = cells[:, 0], cells[:, 1]
-    nx = int(round(scene.tank.length / sx))
-    x, z = pos[:, 0], pos[:, 1]
-    # Each face: neighbour cell (di, dk), face length, centre distance, face centre.
-    for di, dk, face, dist in ((1, 0, sz, sx), (-1, 0, sz, sx), (0, 1, sx, sz), (0, -1, sx, sz)):
-        ni, nk = i + di, k + dk
-        wall = (ni < 0) | (ni >= nx) | (nk < 0)
-        nbr = np.where(wall, -1, index[np.clip(ni, 0, None), np.clip(nk, 0, None)])
-        fx, fz = x + 0.5 * di * sx, z + 0.5 * dk * sz
-        ux, uz = tank_velocity(fx, fz)
-        # Wall face: prescribed outward flux (U . n) * face.
-        rhs -= np.where(wall, (ux * di + uz * dk) * face, 0.0)
-        interior = ~wall & (nbr >= 0)
-        coef = face / dist
-        diag -= np.where(interior, coef, 0.0)
-        rows.append(np.nonzero(interior)[0])
-        cols.append(nbr[interior])
-        vals.append(np.full(interior.sum(), coef))
-        # Free surface face (empty cell beyond, not a wall): Phi = 0 at the face.
-        surface = ~wall & (nbr < 0)
-        diag -= np.where(surface, face / (0.5 * dist), 0.0)
-    rows.append(np.arange(n))
-    cols.append(np.arange(n))
-    vals.append(diag)
-    a = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                      shape=(n, n))
-    phi = spla.spsolve(a.tocsc(), rhs)
-    # Cell-centred gradient: mean of the two face gradients in each direction.
-    grad = np.zeros_like(pos)
-    for axis, (di, dk, dist) in enumerate(((1, 0, sx), (0, 1, sz))):
-        sides = []
-        for sgn in (1, -1):
-            ni, nk = i + sgn * di, k + sgn * dk
-            wall = (ni < 0) | (ni >= nx) | (nk < 0)
-            nbr = np.where(wall, -1, index[np.clip(ni, 0, None), np.clip(nk, 0, None)])
-            fx, fz = x + 0.5 * sgn * di * sx, z + 0.5 * sgn * dk * sz
-            u_face = tank_velocity(fx, fz)[axis]
-            interior = ~wall & (nbr >= 0)
-            g = np.where(wall, u_face, 0.0)
-            g = np.where(interior, sgn * (phi[np.maximum(nbr, 0)] - phi) / dist, g)
-            g = np.where(~wall & (nbr < 0), sgn * (0.0 - phi) / (0.5 * dist), g)
-            sides.append(g)
-        grad[:, axis] = 0.5 * (sides[0] + sides[1])
-    ux, uz = tank_velocity(x, z)
+    nx = int(round(scene.tank.length / spacing[0]))
+    _, grad = solve_wall_potential(cells, spacing, nx, tank_velocity)
+    ux, uz = tank_velocity(pos[:, 0], pos[:, 1])
     return grad - np.stack([ux, uz], axis=-1)

@@ -32,6 +32,7 @@ __all__ = [
     "Sensors",
     "Initial",
     "Record",
+    "Modal",
     "RunControl",
     "load_scene",
     "scene_from_dict",
@@ -200,6 +201,16 @@ class Record:
 
 
 @dataclass(frozen=True)
+class Modal:
+    """Linear modal theory (PHYSICS_NOTES s.2): model = "linear" | "second_order" | "auto"."""
+
+    modes: int = _f("int", 10, doc="number of odd modes (n = 1, 3, ..., 2 modes - 1)", lo=1,
+                    hi=200)
+    damping: float | tuple[float, ...] = _f("damping", 0.0, doc="damping ratio xi_n: one for "
+                                            "all modes, or one per odd mode")
+
+
+@dataclass(frozen=True)
 class RunControl:
     """How long to run and how often to write."""
 
@@ -218,14 +229,15 @@ class Scene:
     model: str
     tank: Tank
     fluid: Fluid
-    numerics: Numerics
     run: RunControl
+    numerics: Numerics | None = None
     probes: Probes = field(default_factory=lambda: Probes())
     sensors: Sensors = field(default_factory=lambda: Sensors())
     surge: Surge | None = None
     pitch: Pitch | None = None
     initial: Initial | None = None
     record: Record | None = None
+    modal: Modal | None = None
     source: str | None = None  # path of the TOML file the scene came from, if any
 
     # ---- derived quantities (SI units) ------------------------------------------------------
@@ -241,6 +253,11 @@ class Scene:
         if motion.period is not None:
             return 2.0 * math.pi / motion.period
         return motion.frequency_ratio * self.omega1
+
+    @property
+    def modal_settings(self) -> Modal:
+        """The [modal] table, or its defaults."""
+        return self.modal if self.modal is not None else Modal()
 
     @property
     def smoothing_length(self) -> float:
@@ -293,10 +310,12 @@ _SECTIONS: dict[str, type] = {
     "sensors": Sensors,
     "initial": Initial,
     "record": Record,
+    "modal": Modal,
     "run": RunControl,
 }
-_REQUIRED_SECTIONS = ("tank", "fluid", "numerics", "run")
-MODELS = ("sph",)
+_REQUIRED_SECTIONS = ("tank", "fluid", "run")
+MODELS = ("sph", "linear", "second_order", "auto")
+PARTICLE_MODELS = ("sph", "auto")  # the models that need a [numerics] table
 
 
 # --------------------------------------------------------------------------------------------
@@ -366,6 +385,14 @@ def _parse_value(name: str, v: Any, meta: dict) -> Any:
         if not ok:
             raise _fail(name, f"must be a list of [x, z] pairs of numbers (got {v!r})")
         return tuple((float(p[0]), float(p[1])) for p in v)
+    if kind == "damping":
+        if _is_number(v):
+            if v < 0 or not math.isfinite(v):
+                raise _fail(name, f"must be >= 0 (got {v})")
+            return float(v)
+        if isinstance(v, list | tuple) and v and all(_is_number(x) and x >= 0 for x in v):
+            return tuple(float(x) for x in v)
+        raise _fail(name, f"must be a number >= 0 or a list of them, one per odd mode (got {v!r})")
     if kind == "center":
         if isinstance(v, str):
             if v not in ("bottom", "surface"):
@@ -412,6 +439,8 @@ def scene_from_dict(data: dict[str, Any], source: str | None = None) -> Scene:
     for sec in _REQUIRED_SECTIONS:
         if sec not in data:
             raise _fail(sec, f"section [{sec}] is required")
+    if model in PARTICLE_MODELS and "numerics" not in data:
+        raise _fail("numerics", f'section [numerics] is required for model = "{model}"')
     parsed = {sec: _parse_section(sec, cls, data[sec]) for sec, cls in _SECTIONS.items()
               if sec in data}
     scene = Scene(name=name, model=model, source=source, **parsed)
@@ -429,8 +458,8 @@ def _check_motion(scene: Scene, sec: str, m: Surge | Pitch) -> None:
 
 
 def _check_consistency(s: Scene) -> None:
-    """Checks that involve more than one field. Order: geometry, motion, numerics, output."""
-    tank, fluid, num = s.tank, s.fluid, s.numerics
+    """Checks that involve more than one field: geometry, motion, numerics, probes, output."""
+    tank, fluid = s.tank, s.fluid
     if fluid.depth >= tank.height:
         raise _fail("fluid.depth", f"must be below tank.height = {tank.height:g} m "
                     f"(got {fluid.depth:g})")
@@ -444,25 +473,23 @@ def _check_consistency(s: Scene) -> None:
             if abs(cx) > span or abs(cz) > span:
                 raise _fail("pitch.center", f"must lie within {span:g} m of the tank "
                             f"(got [{cx:g}, {cz:g}])")
-    # Resolution: enough particles across the depth and the length for the kernel.
-    if fluid.depth / num.dx < 4:
-        raise _fail("numerics.dx", f"must give at least 4 particles across fluid.depth = "
-                    f"{fluid.depth:g} m (dx <= {fluid.depth / 4:g}; got {num.dx:g})")
-    if tank.length / num.dx < 8:
-        raise _fail("numerics.dx", f"must give at least 8 particles along tank.length = "
-                    f"{tank.length:g} m (dx <= {tank.length / 8:g}; got {num.dx:g})")
-    n_fluid_est = (tank.length / num.dx) * (fluid.depth / num.dx)
-    if n_fluid_est > 5e6:
-        raise _fail("numerics.dx", f"gives ~{n_fluid_est:.3g} fluid particles; at most 5e6 "
-                    "are supported")
-    if num.sound_speed is not None and num.mach is not None:
-        raise _fail("numerics.sound_speed", "give sound_speed or mach, not both")
+    if s.modal is not None and isinstance(s.modal.damping, tuple) and \
+            len(s.modal.damping) != s.modal.modes:
+        raise _fail("modal.damping", f"a list needs one ratio per odd mode: {s.modal.modes} "
+                    f"values (got {len(s.modal.damping)})")
     if s.initial is not None:
         a = s.initial.surface_amplitude
         if abs(a) >= min(fluid.depth, tank.height - fluid.depth):
             raise _fail("initial.surface_amplitude", "must be smaller than the depth and "
                         f"the headroom (|a| < {min(fluid.depth, tank.height - fluid.depth):g} m)")
-    # Probes and sensors inside the tank.
+    _check_probes_and_sensors(s)
+    _check_output(s)
+    if s.numerics is not None:
+        _check_numerics(s)
+
+
+def _check_probes_and_sensors(s: Scene) -> None:
+    tank = s.tank
     for i, x in enumerate(s.probes.x):
         if not 0.0 < x < tank.length:
             raise _fail(f"probes.x[{i}]", f"must lie inside the tank, 0 < x < {tank.length:g} m "
@@ -481,7 +508,15 @@ def _check_consistency(s: Scene) -> None:
         if not (on_side or on_bottom or on_top):
             raise _fail(name, f"[{x:g}, {z:g}] must lie on a wall (x = 0 or {tank.length:g}), "
                         f"the bottom (z = 0) or the ceiling (z = {tank.height:g})")
-    # Output timing.
+    if s.record is not None:
+        if not s.record.file:
+            raise _fail("record.file", "is required in a [record] table")
+        if s.record.probe >= len(s.probes.x):
+            raise _fail("record.probe", f"must index one of the {len(s.probes.x)} probes "
+                        f"(got {s.record.probe})")
+
+
+def _check_output(s: Scene) -> None:
     run = s.run
     if run.output_interval > run.duration:
         raise _fail("run.output_interval", f"must not exceed run.duration = {run.duration:g} s")
@@ -495,13 +530,24 @@ def _check_consistency(s: Scene) -> None:
             raise _fail("run.snapshot_interval", "must be 0 or a whole multiple of "
                         f"run.output_interval = {run.output_interval:g} s "
                         f"(got {run.snapshot_interval:g})")
-    if s.record is not None:
-        if not s.record.file:
-            raise _fail("record.file", "is required in a [record] table")
-        if s.record.probe >= len(s.probes.x):
-            raise _fail("record.probe", f"must index one of the {len(s.probes.x)} probes "
-                        f"(got {s.record.probe})")
-    # Time step: a fixed dt must satisfy the CFL and force conditions.
+
+
+def _check_numerics(s: Scene) -> None:
+    """Resolution (enough particles across the depth and the length for the kernel), sound
+    speed, and a fixed dt against the CFL and force conditions."""
+    tank, fluid, num = s.tank, s.fluid, s.numerics
+    if fluid.depth / num.dx < 4:
+        raise _fail("numerics.dx", f"must give at least 4 particles across fluid.depth = "
+                    f"{fluid.depth:g} m (dx <= {fluid.depth / 4:g}; got {num.dx:g})")
+    if tank.length / num.dx < 8:
+        raise _fail("numerics.dx", f"must give at least 8 particles along tank.length = "
+                    f"{tank.length:g} m (dx <= {tank.length / 8:g}; got {num.dx:g})")
+    n_fluid_est = (tank.length / num.dx) * (fluid.depth / num.dx)
+    if n_fluid_est > 5e6:
+        raise _fail("numerics.dx", f"gives ~{n_fluid_est:.3g} fluid particles; at most 5e6 "
+                    "are supported")
+    if num.sound_speed is not None and num.mach is not None:
+        raise _fail("numerics.sound_speed", "give sound_speed or mach, not both")
     from jaxslosh.integrate import time_step_limit  # local import: no cycle at module load
 
     limit = time_step_limit(s)
