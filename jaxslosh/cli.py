@@ -6,6 +6,8 @@
         jaxslosh.load_scene(CONFIG, {k: v, ...})
     jaxslosh plot DIR [--record CSV]
         jaxslosh.plot.plot_results(DIR, record=CSV)
+    jaxslosh chart speed-accuracy [--out DIR] [--dx ...] [--small-dx ...]
+        jaxslosh.chart.speed_accuracy(DIR, dx=..., small_dx=...)
 
 Bad input prints one line naming the field and exits with status 2; a run that goes bad
 prints the step, time and cause and exits with status 3, keeping DIR/results.h5.
@@ -37,6 +39,14 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("run_dir")
     pl.add_argument("--record", default=None, help="CSV record (t_s, eta_m) to compare with")
     pl.add_argument("--out", default=None, help="PNG path (default DIR/probes.png)")
+    ch = sub.add_parser("chart", help="charts that compare models (rerunnable, cached runs)")
+    ch.add_argument("which", choices=["speed-accuracy"])
+    ch.add_argument("--out", default="runs/chart", help="output folder (default runs/chart)")
+    ch.add_argument("--dx", type=float, nargs="+", default=[0.04, 0.03, 0.02, 0.015, 0.01],
+                    help="SPH resolutions on the Faltinsen scene")
+    ch.add_argument("--small-dx", type=float, nargs="+", default=[0.04, 0.03, 0.02, 0.015],
+                    help="SPH resolutions on the small-amplitude scene")
+    ch.add_argument("--quiet", action="store_true")
     return p
 
 
@@ -55,6 +65,22 @@ def main(argv: list[str] | None = None) -> int:
             return _check(args)
         if args.command == "run":
             return _run(args)
+        if args.command == "chart":
+            from jaxslosh.chart import speed_accuracy
+
+            png, csv_path, rows, order = speed_accuracy(args.out, dx=tuple(args.dx),
+                                                        small_dx=tuple(args.small_dx),
+                                                        progress=not args.quiet)
+            print(f"{'model':14s} {'dx':>6s} {'particles':>9s} {'wall s':>8s} {'RMS m':>8s} "
+                  f"{'corr':>6s} {'err/lin':>8s}")
+            for r in rows:
+                fmt = lambda v, f: (format(v, f) if v != "" else "")  # noqa: E731
+                print(f"{r['model']:14s} {fmt(r['dx'], 'g'):>6s} {r['particles']:9d} "
+                      f"{r['wall_time_s']:8.1f} {fmt(r['rms_m'], '.4f'):>8s} "
+                      f"{fmt(r['correlation'], '.3f'):>6s} {fmt(r['error_vs_linear'], '.4f'):>8s}")
+            print(f"observed order of convergence (small amplitude): {order:.2f}")
+            print(f"wrote {png} and {csv_path}")
+            return 0
         if args.command == "plot":
             from jaxslosh.plot import plot_results
 

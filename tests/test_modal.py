@@ -11,8 +11,13 @@ import pytest
 
 import jaxslosh
 from helpers import make_scene
-from jaxslosh.modal import (choose_model, closed_form_surge, modal_basis, probe_elevation,
-                            solve_modal)
+from jaxslosh.modal import (
+    choose_model,
+    closed_form_surge,
+    modal_basis,
+    probe_elevation,
+    solve_modal,
+)
 from jaxslosh.motion import Motion, ramp_factor
 from jaxslosh.potential import solve_wall_potential
 from jaxslosh.records import compare, load_record, resolve_record
@@ -134,3 +139,21 @@ def test_auto_picks_linear_when_small_and_sph_for_the_ceiling_case(tmp_path):
     assert res.attrs["model"] == "linear" and "steepness" in res.attrs["model_reason"]
     ceiling = jaxslosh.load_scene(CONFIGS / "cuiliu_surge_0.9w1.toml", {"model": "auto"})
     assert choose_model(ceiling)["model"] == "sph"
+
+
+def test_sph_matches_linear_theory_at_small_amplitude(tmp_path):
+    # A / l = 0.002 at 0.7 omega1: linear theory is the reference. dx = 0.03 (~1150 fluid
+    # particles), the first 4 s (the largest crest comes at 3.4 s). Measured: crest 4 % low;
+    # at dx = 0.04 it is 9 % low, almost all of it a 0.7 mm level offset of the probe.
+    scene = jaxslosh.load_scene(CONFIGS / "small_amplitude.toml",
+                                {"numerics.dx": 0.03, "run.duration": 4.0})
+    sph = jaxslosh.run(scene, out=tmp_path / "sph", progress=False, plot=False)
+    lin = jaxslosh.run(scene.replace(model="linear"), out=tmp_path / "lin", progress=False,
+                       plot=False)
+    crest_sph, crest_lin = sph.elevation[:, 0].max(), lin.elevation[:, 0].max()
+    assert abs(crest_sph / crest_lin - 1.0) < 0.10
+    # Wall pressure at mid-depth agrees too: sample by sample within the weakly-compressible
+    # acoustic noise (~rho c0 dv, 1-2 % at Mach 0.1), and on average within 1 % (measured
+    # +0.35 %, the same small hydrostatic bias as in still water).
+    np.testing.assert_allclose(sph.pressure[25:, 0], lin.pressure[25:, 0], rtol=0.02)
+    assert abs(sph.pressure[25:, 0].mean() / lin.pressure[25:, 0].mean() - 1) < 0.01

@@ -1,0 +1,151 @@
+"""Speed against accuracy: every model on the Faltinsen scene, and SPH convergence against
+linear theory on a small-amplitude scene. ``jaxslosh chart speed-accuracy`` writes
+``DIR/speed_accuracy.png`` and ``DIR/speed_accuracy.csv``.
+
+Panel (a), (b): configs/faltinsen_T1.3.toml with each model (linear, second-order, SPH at
+each dx) as one point: wall time of the run (log axis, compilation included: what a user
+waits) against the RMS error and the correlation to the digitized record over 0-9.9 s. The
+peer's front (PySPH 1.0b2's own example of this scene, measured on a 2-core machine with
+OpenMP) is drawn on the same axes.
+
+Panel (c): configs/small_amplitude.toml (A / l = 0.002, omega = 0.7 omega1), where linear
+theory is the reference: the RMS difference of the SPH probe series from linear theory,
+relative to the RMS of linear theory, against dx on log-log axes, with the observed order of
+convergence from a least-squares fit.
+
+Runs are kept under DIR/runs/ and reused when their results.h5 completed with the same
+resolved scene, so the chart can be re-drawn or extended without recomputing.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from jaxslosh.records import compare, load_record, resolve_record
+from jaxslosh.scene import Scene, load_scene, scene_to_toml
+
+__all__ = ["speed_accuracy", "PEER_PYSPH"]
+
+CONFIGS = Path(__file__).parents[1] / "configs"
+# PySPH 1.0b2, its own example of the Faltinsen scene, 2-core machine with OpenMP (issue 3).
+PEER_PYSPH = dict(dx=(0.04, 0.02, 0.01), wall_s=(28.0, 125.0, 896.0), rms=(0.041, 0.028, 0.024),
+                  correlation=(0.814, 0.899, 0.928))
+
+
+def _config(name: str) -> Path:
+    local = Path("configs") / name
+    return local if local.is_file() else CONFIGS / name
+
+
+def _run_cached(scene: Scene, out: Path, progress: bool):
+    import jaxslosh
+
+    path = out / "results.h5"
+    if path.is_file():
+        try:
+            with h5py.File(path, "r", locking=False) as f:
+                same = (f.attrs.get("config_toml") == scene_to_toml(scene)
+                        and f.attrs.get("status") == "completed")
+        except OSError:
+            same = False
+        if same:
+            return jaxslosh.load_results(out)
+    return jaxslosh.run(scene, out=out, progress=progress, plot=False)
+
+
+def speed_accuracy(out: str | Path = "runs/chart", dx=(0.04, 0.03, 0.02, 0.015, 0.01),
+                   small_dx=(0.04, 0.03, 0.02, 0.015), progress: bool = True):
+    """Run (or reuse) every point, write the PNG and CSV; returns (png, csv, rows, order)."""
+    out = Path(out)
+    rows = []
+    falt = load_scene(_config("faltinsen_T1.3.toml"))
+    t_r, e_r = load_record(resolve_record(falt.record.file, falt.source))
+    cases = [("linear", None), ("second_order", None)] + [("sph", d) for d in dx]
+    for model, d in cases:
+        over = {"model": model} if d is None else {"numerics.dx": d}
+        scene = load_scene(_config("faltinsen_T1.3.toml"), over)
+        tag = model if d is None else f"sph_dx{d:g}"
+        res = _run_cached(scene, out / "runs" / tag, progress)
+        m = compare(res.probe_time, res.elevation[:, 0], t_r, e_r, 0.0, 9.9)
+        rows.append(dict(panel="faltinsen", model=model, dx=d or "",
+                         particles=int(res.attrs.get("n_fluid", 0)),
+                         wall_time_s=float(res.attrs["wall_time_s"]), rms_m=m["rms"],
+                         correlation=m["correlation"], error_vs_linear=""))
+    small_lin = _run_cached(load_scene(_config("small_amplitude.toml"), {"model": "linear"}),
+                            out / "runs" / "small_linear", progress)
+    ref = small_lin.elevation[:, 0]
+    errors = []
+    for d in small_dx:
+        scene = load_scene(_config("small_amplitude.toml"), {"numerics.dx": d})
+        res = _run_cached(scene, out / "runs" / f"small_sph_dx{d:g}", progress)
+        err = float(np.sqrt(np.mean((res.elevation[:, 0] - ref) ** 2)) /
+                    np.sqrt(np.mean(ref**2)))
+        errors.append(err)
+        rows.append(dict(panel="small_amplitude", model="sph", dx=d,
+                         particles=int(res.attrs.get("n_fluid", 0)),
+                         wall_time_s=float(res.attrs["wall_time_s"]), rms_m="",
+                         correlation="", error_vs_linear=err))
+    order = float(np.polyfit(np.log(small_dx), np.log(errors), 1)[0]) if len(small_dx) > 1 \
+        else math.nan
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path = out / "speed_accuracy.csv"
+    with csv_path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    png = _draw(out / "speed_accuracy.png", rows, small_dx, errors, order)
+    return png, csv_path, rows, order
+
+
+def _draw(png: Path, rows, small_dx, errors, order) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.4))
+    falt = [r for r in rows if r["panel"] == "faltinsen"]
+    sph = [r for r in falt if r["model"] == "sph"]
+    for ax, key, label in ((axes[0], "rms_m", "RMS error to record (m)"),
+                           (axes[1], "correlation", "correlation with record")):
+        ax.plot([r["wall_time_s"] for r in sph], [r[key] for r in sph], "o-", color="C0",
+                label="jaxslosh SPH")
+        for r in sph:
+            ax.annotate(f"dx={r['dx']:g}", (r["wall_time_s"], r[key]), fontsize=7,
+                        xytext=(4, 4), textcoords="offset points")
+        for r, mk, c in zip([r for r in falt if r["model"] != "sph"], "s^", ("C2", "C3"),
+                            strict=True):
+            ax.plot(r["wall_time_s"], r[key], mk, color=c, ms=8,
+                    label=f"jaxslosh {r['model'].replace('_', '-')}")
+        peer = PEER_PYSPH["rms" if key == "rms_m" else "correlation"]
+        ax.plot(PEER_PYSPH["wall_s"], peer, "x--", color="0.4", label="PySPH 1.0b2 (2-core)")
+        for t, v, d in zip(PEER_PYSPH["wall_s"], peer, PEER_PYSPH["dx"], strict=True):
+            ax.annotate(f"dx={d:g}", (t, v), fontsize=7, color="0.4", xytext=(4, -10),
+                        textcoords="offset points")
+        ax.set_xscale("log")
+        ax.set_xlabel("wall time (s), 2 CPU cores")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].set_title("(a) Faltinsen T = 1.3 s: accuracy")
+    axes[1].set_title("(b) Faltinsen T = 1.3 s: correlation")
+    axes[0].legend(fontsize=8)
+    ax = axes[2]
+    ax.loglog(small_dx, errors, "o-", label="SPH vs linear theory")
+    if len(small_dx) > 1:
+        fit = np.exp(np.polyval(np.polyfit(np.log(small_dx), np.log(errors), 1),
+                                np.log(small_dx)))
+        ax.loglog(small_dx, fit, "--", color="0.5", label=f"observed order {order:.2f}")
+    ax.set_xlabel("dx (m)")
+    ax.set_ylabel("relative RMS difference from linear")
+    ax.set_title("(c) small amplitude (A/l = 0.002, 0.7 omega1)")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return png
