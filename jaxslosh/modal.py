@@ -303,43 +303,51 @@ def run_modal(scene: Scene, out: str | Path | None = None, progress: bool = True
 # model = "auto"
 # --------------------------------------------------------------------------------------------
 
-# Thresholds on the linear prediction, justified by the validity grid (benchmarks/validity.py,
-# README "Which model when"): wave steepness k_1 * crest below which the linear / second-order
-# wall crest stays within 10 % of SPH, and the fraction of the headroom a crest may reach.
-LINEAR_STEEPNESS = 0.06
-SECOND_ORDER_STEEPNESS = 0.12
+# Thresholds measured by the validity grid (benchmarks/validity.py: 4 amplitudes x 6 frequency
+# ratios, SPH at dx = 0.04 as the reference, README "Which model when"): linear theory kept
+# its crest within 10 % of SPH at every resolved point with steepness k1 c <= 0.171 and missed
+# from 0.234 on; second order stayed within 10 % from 0.117 up to 0.551 and missed at 0.703
+# (below ~0.1 and off resonance it is worse than linear). A crest that reaches 80 % of the
+# headroom means ceiling impacts or spill, which neither modal model has.
+LINEAR_STEEPNESS = 0.2
+SECOND_ORDER_STEEPNESS = 0.55
 HEADROOM_FRACTION = 0.8
 
 
 def choose_model(scene: Scene) -> dict:
-    """Pick the cheapest adequate model from the linear solution, before any SPH runs.
+    """Pick the cheapest adequate model from the modal solutions, before any SPH runs.
 
-    Returns {"model", "reason", "crest", "steepness", "headroom", "detuning", "beat_period"}.
-    Rule: SPH if the linear wall crest reaches HEADROOM_FRACTION of the headroom (ceiling
-    impact or spill) or the steepness k_1 crest exceeds SECOND_ORDER_STEEPNESS; else
-    second-order above LINEAR_STEEPNESS; else linear. Closeness to resonance and the run length
-    against the beat period enter through the crest, which the linear solution grows over the
-    whole run (at resonance it grows without bound).
+    c is the largest |zeta| at the walls over the whole run in linear theory (closeness to
+    resonance and the beat build-up over the run length are in it: at resonance it grows
+    without bound); the crest for the headroom test is the highest wall crest of the
+    second-order solution (crests outgrow troughs). Rule: SPH if that crest reaches
+    HEADROOM_FRACTION of the headroom H - d (ceiling impact, or spill over an open tank's
+    walls) or if k1 c > SECOND_ORDER_STEEPNESS; second order if k1 c > LINEAR_STEEPNESS;
+    linear otherwise. Returns {"model", "reason", "crest", "steepness", "headroom",
+    "detuning", "beat_period"}.
     """
     n_out = int(round(scene.run.duration / scene.run.output_interval))
     times = np.arange(n_out + 1) * scene.run.output_interval
-    sol = solve_modal(scene, times, rtol=1e-8, atol=1e-10)
-    crest = float(np.max(np.abs(np.asarray(wall_elevation(scene, sol)))))
-    k1 = math.pi / scene.tank.length
-    steepness = k1 * crest
+    linear = solve_modal(scene, times, rtol=1e-8, atol=1e-10)
+    second = solve_modal(scene, times, second_order=True, rtol=1e-8, atol=1e-10)
+    amplitude = float(np.max(np.abs(np.asarray(wall_elevation(scene, linear)))))
+    crest = float(np.max(np.asarray(wall_elevation(scene, second))))
+    steepness = math.pi / scene.tank.length * amplitude
     headroom = scene.tank.height - scene.fluid.depth
     sigmas = [scene.motion_frequency(m) for m in (scene.surge, scene.pitch) if m is not None]
     detuning = min((abs(s / scene.omega1 - 1.0) for s in sigmas), default=float("inf"))
     beat = min((2 * math.pi / abs(scene.omega1 - s) for s in sigmas if s != scene.omega1),
                default=float("inf"))
-    facts = (f"linear wall crest {crest:.3f} m ({crest / headroom:.0%} of the {headroom:.3f} m "
-             f"headroom), steepness k1*crest = {steepness:.3f}, |omega/omega1 - 1| = "
-             f"{detuning:.3f}, beat period {beat:.1f} s vs run {scene.run.duration:g} s")
+    facts = (f"linear wall amplitude {amplitude:.3f} m, steepness k1*c = {steepness:.3f}; "
+             f"second-order wall crest {crest:.3f} m = {crest / headroom:.0%} of the "
+             f"{headroom:.3f} m headroom; |omega/omega1 - 1| = {detuning:.3f}, beat period "
+             f"{beat:.1f} s vs run {scene.run.duration:g} s")
     if crest >= HEADROOM_FRACTION * headroom:
         where = "ceiling" if scene.tank.ceiling else "top of the walls"
-        model, why = "sph", f"the linear crest reaches the {where}"
+        model, why = "sph", f"the crest reaches the {where}"
     elif steepness > SECOND_ORDER_STEEPNESS:
-        model, why = "sph", f"steepness above {SECOND_ORDER_STEEPNESS} (second order off by >10 %)"
+        model, why = "sph", (f"steepness above {SECOND_ORDER_STEEPNESS} (second order off "
+                             "by more than 10 %)")
     elif steepness > LINEAR_STEEPNESS:
         model, why = "second_order", (f"steepness between {LINEAR_STEEPNESS} and "
                                       f"{SECOND_ORDER_STEEPNESS}")

@@ -138,7 +138,11 @@ def test_auto_picks_linear_when_small_and_sph_for_the_ceiling_case(tmp_path):
     res = jaxslosh.run(small, out=tmp_path, progress=False, plot=False)
     assert res.attrs["model"] == "linear" and "steepness" in res.attrs["model_reason"]
     ceiling = jaxslosh.load_scene(CONFIGS / "cuiliu_surge_0.9w1.toml", {"model": "auto"})
-    assert choose_model(ceiling)["model"] == "sph"
+    choice = choose_model(ceiling)
+    assert choice["model"] == "sph" and "reaches the ceiling" in choice["reason"]
+    # In between, the Faltinsen scene (steepness 0.28) is a second-order case.
+    falt = jaxslosh.load_scene(CONFIGS / "faltinsen_T1.3.toml", {"model": "auto"})
+    assert choose_model(falt)["model"] == "second_order"
 
 
 def test_sph_matches_linear_theory_at_small_amplitude(tmp_path):
