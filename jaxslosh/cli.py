@@ -108,6 +108,16 @@ def _check(args) -> int:
     from jaxslosh.particles import initial_fluid, walls
 
     scene = _scene(args)
+    if scene.model == "auto":
+        from jaxslosh.modal import choose_model
+
+        print(f"{scene.name}: ok. model = auto would choose {choose_model(scene)['reason']}")
+        if scene.numerics is None:
+            return 0
+    elif scene.model != "sph":
+        print(f"{scene.name}: ok. {scene.model} modal theory, "
+              f"{scene.modal_settings.modes} odd modes; omega1 = {scene.omega1:.4f} rad/s")
+        return 0
     fluid = initial_fluid(scene)
     nw = len(walls(scene, fluid.spacing))
     dt = default_time_step(scene)
@@ -132,8 +142,13 @@ def _run(args) -> int:
         print(f"jaxslosh: run failed: {exc}\n  everything up to that point is in "
               f"{out / 'results.h5'}", file=sys.stderr)
         return 3
-    print(f"wrote {res.path} ({res.attrs['n_fluid']} fluid particles, {res.attrs['steps']} "
-          f"steps, {res.attrs['wall_time_s']:.1f} s wall)")
+    if res.attrs["model"] == "sph":
+        what = f"{res.attrs['n_fluid']} fluid particles, {res.attrs['steps']} steps"
+    else:
+        what = f"{res.attrs['model']} modal theory, {res.attrs['n_modes']} odd modes"
+    if res.attrs.get("model_requested") == "auto" and args.quiet:
+        print(f"model = auto chose {res.attrs['model_reason']}")
+    print(f"wrote {res.path} ({what}, {res.attrs['wall_time_s']:.1f} s wall)")
     if not args.no_plot:
         png, metrics = plot_results(out)
         print(f"wrote {png}")

@@ -161,3 +161,25 @@ def test_sph_matches_linear_theory_at_small_amplitude(tmp_path):
     # +0.35 %, the same small hydrostatic bias as in still water).
     np.testing.assert_allclose(sph.pressure[25:, 0], lin.pressure[25:, 0], rtol=0.02)
     assert abs(sph.pressure[25:, 0].mean() / lin.pressure[25:, 0].mean() - 1) < 0.01
+
+
+@pytest.mark.parametrize("model", ["linear", "auto"])
+def test_modal_models_from_the_command_line(tmp_path, model):
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "jaxslosh"]
+    cfg = str(CONFIGS / "small_amplitude.toml")
+    check = subprocess.run([*cmd, "check", cfg, "--set", f'model="{model}"'],
+                           capture_output=True, text=True, timeout=300)
+    assert check.returncode == 0, check.stderr
+    assert ("linear" in check.stdout)
+    run = subprocess.run([*cmd, "run", cfg, "--set", f'model="{model}"', "--out", str(tmp_path),
+                          "--quiet"], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert "linear modal theory" in run.stdout and (tmp_path / "probes.png").is_file()
+    res = jaxslosh.load_results(tmp_path)
+    assert res.attrs["model"] == "linear" and res.elevation.shape == (301, 1)
+    if model == "auto":
+        assert res.attrs["model_requested"] == "auto"
+        assert "model = auto chose linear: steepness below" in run.stdout
