@@ -116,8 +116,11 @@ def _plot(png: Path, rows) -> None:
         err = np.array([[next(r for r in rows if r["amplitude_over_l"] == a
                               and r["frequency_ratio"] == q)[f"error_{model}"]
                          for q in RATIOS] for a in AMPLITUDES])
-        im = ax.imshow(100 * err, origin="lower", cmap="RdYlGn_r", vmin=0, vmax=30,
-                       aspect="auto")
+        resolved = np.array([[next(r for r in rows if r["amplitude_over_l"] == a
+                                   and r["frequency_ratio"] == q)["sph_resolved"]
+                              for q in RATIOS] for a in AMPLITUDES], bool)
+        shown = np.where(resolved, 100 * err, np.nan)     # unresolved SPH: left blank
+        im = ax.imshow(shown, origin="lower", cmap="RdYlGn_r", vmin=0, vmax=30, aspect="auto")
         for i, a in enumerate(AMPLITUDES):
             for j, q in enumerate(RATIOS):
                 row = next(r for r in rows if r["amplitude_over_l"] == a
@@ -125,7 +128,7 @@ def _plot(png: Path, rows) -> None:
                 label = f"{100 * err[i, j]:.0f}" if row["sph_resolved"] else "SPH\nunres."
                 ax.text(j, i, f"{label}\nk1c={row['steepness']:.2f}", ha="center",
                         va="center", fontsize=7)
-        ax.contour(100 * err, levels=[10], colors="k", linewidths=1.5)
+        ax.contour(np.where(resolved, 100 * err, 0.0), levels=[10], colors="k", linewidths=1.5)
         ax.set_xticks(range(len(RATIOS)), [f"{q:g}" for q in RATIOS])
         ax.set_yticks(range(len(AMPLITUDES)), [f"{a:g}" for a in AMPLITUDES])
         ax.set_xlabel("omega / omega1")
