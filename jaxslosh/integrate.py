@@ -6,8 +6,9 @@ time step) and returns an :class:`SPHSystem`; ``system.init()`` gives the initia
 Both are pure: state in, state out.
 
 Time stepping (PHYSICS_NOTES s.1 on eqs. 18-19): a symplectic kick-drift-kick (velocity
-Verlet) step with one force evaluation per step. The density is a position-like variable
-(it is the time integral of d/dt sum_j m_j W_ij), so it drifts with the positions:
+Verlet) step with one force evaluation per step (one continuity pass and one momentum pass
+over the neighbour list). The density is a position-like variable (it is the time integral
+of d/dt sum_j m_j W_ij), so it drifts with the positions:
 
     v^{n+1/2} = v^n + dt/2 a^n                                           kick
     r^{n+1}   = r^n + dt v^{n+1/2}                                       drift
@@ -16,8 +17,10 @@ Verlet) step with one force evaluation per step. The density is a position-like 
     v^{n+1}   = v^{n+1/2} + dt/2 a^{n+1}                                 kick
 
 The continuity pass is cheap (positions and velocities only). Lagging the density behind the
-positions instead (rho^{n+1/2} = rho^n + dt/2 (drho/dt)^n, the naive half-step form) makes the
-acoustic modes unstable above CFL ~ 0.1; this form is stable at CFL 0.25 (tested).
+positions instead (rho^{n+1/2} = rho^n + dt/2 (drho/dt)^n, the naive half-step form) made the
+acoustic modes blow up in still water above CFL ~ 0.1; this form ran stably up to CFL 0.5
+(measured on the Faltinsen scene), which is therefore the limit above which a fixed
+numerics.dt is rejected.
 
 The time step is fixed for a run: dt = cfl h / (c0 + sqrt(g d)), also bounded by the force
 condition dt <= cfl sqrt(h / a_max) with a_max the largest frame acceleration, then shortened
