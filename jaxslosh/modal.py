@@ -96,6 +96,18 @@ def modal_basis(length: float, depth: float, gravity: float, modes: int) -> Moda
         d5=-kappa * (1 / t1 + t2 * (1 - t1**2) / (2 * t1**2)))
 
 
+def _scene_basis(scene: Scene) -> ModalBasis:
+    """The modal basis of a scene's tank with its [modal] mode count."""
+    return modal_basis(scene.tank.length, scene.fluid.depth, scene.fluid.gravity,
+                       scene.modal_settings.modes)
+
+
+def _output_times(scene: Scene) -> np.ndarray:
+    """The output times (s) of a run: 0 to duration every output_interval."""
+    n_out = int(round(scene.run.duration / scene.run.output_interval))
+    return np.arange(n_out + 1) * scene.run.output_interval
+
+
 def damping_ratios(scene: Scene) -> np.ndarray:
     """xi_n (N,) from the scene's [modal] damping (one value for all modes, or a list)."""
     m = scene.modal_settings
@@ -128,8 +140,7 @@ def solve_modal(scene: Scene, times, damping=None, second_order: bool = False,
     ``damping`` (N,) are the damping ratios xi_n (default: the scene's); pass a traced array
     to differentiate with respect to them.
     """
-    m = scene.modal_settings
-    basis = modal_basis(scene.tank.length, scene.fluid.depth, scene.fluid.gravity, m.modes)
+    basis = _scene_basis(scene)
     motion = make_motion(scene) if motion is None else motion
     times = jnp.asarray(times, jnp.float64)
     xi = jnp.asarray(damping_ratios(scene) if damping is None else damping, jnp.float64)
@@ -184,15 +195,13 @@ def _elevation_at(basis: ModalBasis, sol: ModalSolution, x):
 
 def probe_elevation(scene: Scene, sol: ModalSolution):
     """Elevation (T, P) in m at the scene's probes."""
-    m = scene.modal_settings
-    basis = modal_basis(scene.tank.length, scene.fluid.depth, scene.fluid.gravity, m.modes)
+    basis = _scene_basis(scene)
     return _elevation_at(basis, sol, np.asarray(scene.probes.x, float))
 
 
 def wall_elevation(scene: Scene, sol: ModalSolution):
     """Elevation (T, 2) in m at the left and right walls (the linear crest)."""
-    m = scene.modal_settings
-    basis = modal_basis(scene.tank.length, scene.fluid.depth, scene.fluid.gravity, m.modes)
+    basis = _scene_basis(scene)
     return _elevation_at(basis, sol, np.array([0.0, scene.tank.length]))
 
 
@@ -240,8 +249,7 @@ def sensor_pressure(scene: Scene, sol: ModalSolution, motion: Motion | None = No
     if len(points) == 0:
         return jnp.zeros((t.shape[0], 0))
     motion = make_motion(scene) if motion is None else motion
-    m = scene.modal_settings
-    basis = modal_basis(scene.tank.length, scene.fluid.depth, scene.fluid.gravity, m.modes)
+    basis = _scene_basis(scene)
     rho, g, d, l = scene.fluid.density, scene.fluid.gravity, scene.fluid.depth, scene.tank.length
     _, _, xsdd = jax.vmap(motion.surge_kinematics)(t)
     theta, _, thdd = jax.vmap(motion.pitch_kinematics)(t)
@@ -272,8 +280,8 @@ def run_modal(scene: Scene, out: str | Path | None = None, progress: bool = True
     model = scene.model if choice is None else choice["model"]
     out = Path(out) if out is not None else Path("runs") / scene.name
     t_start = wallclock.perf_counter()
-    n_out = int(round(scene.run.duration / scene.run.output_interval))
-    times = np.arange(n_out + 1) * scene.run.output_interval
+    times = _output_times(scene)
+    n_out = len(times) - 1
     motion = make_motion(scene)
     sol = solve_modal(scene, times, second_order=(model == "second_order"), motion=motion)
     elevation = np.asarray(probe_elevation(scene, sol))
@@ -326,8 +334,7 @@ def choose_model(scene: Scene) -> dict:
     linear otherwise. Returns {"model", "reason", "crest", "steepness", "headroom",
     "detuning", "beat_period"}.
     """
-    n_out = int(round(scene.run.duration / scene.run.output_interval))
-    times = np.arange(n_out + 1) * scene.run.output_interval
+    times = _output_times(scene)
     linear = solve_modal(scene, times, rtol=1e-8, atol=1e-10)
     second = solve_modal(scene, times, second_order=True, rtol=1e-8, atol=1e-10)
     amplitude = float(np.max(np.abs(np.asarray(wall_elevation(scene, linear)))))
