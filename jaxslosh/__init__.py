@@ -3,21 +3,53 @@
 Importing jaxslosh enables 64-bit types in JAX (``jax_enable_x64``) so that scenes can choose
 ``numerics.dtype = "float64"``; float32 scenes still run in float32.
 
+It also splits the CPU into one JAX device per core (``XLA_FLAGS=
+--xla_force_host_platform_device_count=<cores>``, unless XLA_FLAGS already sets it or
+``JAXSLOSH_HOST_DEVICES`` gives another count), so that a sweep runs one case per core in
+parallel (measured: 1.14x the throughput of sequential runs on 2 cores, where one run keeps
+1.4 cores busy). Single runs use the first device and are unaffected (2.04 vs 2.08 ms/step).
+This must happen before JAX starts its backend: import jaxslosh before using jax.
+
     >>> import jaxslosh
     >>> scene = jaxslosh.load_scene("configs/faltinsen_T1.3.toml", {"numerics.dx": 0.04})
     >>> results = jaxslosh.run(scene, out="runs/quick")
     >>> results.elevation.shape          # (T, P)
 """
 
-import jax
+import os as _os
+
+_flags = _os.environ.get("XLA_FLAGS", "")
+if "xla_force_host_platform_device_count" not in _flags:
+    _count = _os.environ.get("JAXSLOSH_HOST_DEVICES") or str(_os.cpu_count() or 1)
+    _os.environ["XLA_FLAGS"] = f"{_flags} --xla_force_host_platform_device_count={_count}".strip()
+
+import importlib as _importlib  # noqa: E402
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
-from jaxslosh.driver import SimulationError, make_simulation, run  # noqa: E402
-from jaxslosh.io import Results, load_results  # noqa: E402
-from jaxslosh.scene import Scene, SceneError, load_scene, scene_from_dict  # noqa: E402
+# The public API, imported on first use: importing jaxslosh must not start JAX's backend
+# (jax-md builds arrays at import), so that jax.distributed.initialize() can still be called
+# after it (``jaxslosh sweep --distributed``).
+_API = {
+    "Scene": "scene", "SceneError": "scene", "load_scene": "scene", "scene_from_dict": "scene",
+    "SimulationError": "driver", "run": "driver", "make_simulation": "driver",
+    "Results": "io", "SweepResults": "io", "load_results": "io",
+    "SweepError": "batch", "sweep": "batch",
+}
+__all__ = [*_API, "__version__"]
 
-__all__ = ["Scene", "SceneError", "SimulationError", "Results", "load_scene",
-           "scene_from_dict", "run", "make_simulation", "load_results", "__version__"]
+
+def __getattr__(name: str):
+    if name in _API:
+        value = getattr(_importlib.import_module(f"jaxslosh.{_API[name]}"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'jaxslosh' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_API))

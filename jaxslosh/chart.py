@@ -23,11 +23,11 @@ import csv
 import math
 from pathlib import Path
 
-import h5py
 import numpy as np
 
+from jaxslosh.io import load_if_complete
 from jaxslosh.records import compare, load_record, resolve_record
-from jaxslosh.scene import Scene, load_scene, scene_to_toml
+from jaxslosh.scene import Scene, load_scene
 
 __all__ = ["speed_accuracy", "PEER_PYSPH"]
 
@@ -45,17 +45,8 @@ def _config(name: str) -> Path:
 def _run_cached(scene: Scene, out: Path, progress: bool):
     import jaxslosh
 
-    path = out / "results.h5"
-    if path.is_file():
-        try:
-            with h5py.File(path, "r", locking=False) as f:
-                same = (f.attrs.get("config_toml") == scene_to_toml(scene)
-                        and f.attrs.get("status") == "completed")
-        except OSError:
-            same = False
-        if same:
-            return jaxslosh.load_results(out)
-    return jaxslosh.run(scene, out=out, progress=progress, plot=False)
+    return load_if_complete(out, scene) or jaxslosh.run(scene, out=out, progress=progress,
+                                                        plot=False)
 
 
 def speed_accuracy(out: str | Path = "runs/chart", dx=(0.04, 0.03, 0.02, 0.015, 0.01),

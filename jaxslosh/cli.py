@@ -2,15 +2,27 @@
 
     jaxslosh run CONFIG [--set k=v ...] [--out DIR]
         jaxslosh.run(jaxslosh.load_scene(CONFIG, {k: v, ...}), out=DIR)
+    jaxslosh sweep CONFIG [--set k=v ...] [--out DIR] [--batch-size N] [--devices N]
+        jaxslosh.sweep(jaxslosh.load_scene(CONFIG, {k: v, ...}), out=DIR, batch_size=N,
+                       devices=jax.devices()[:N])
+    jaxslosh animate DIR [--color pressure|speed] [--out FILE] [--fps N] [--case K]
+        jaxslosh.animate.animate(DIR, out=FILE, color=..., fps=N, case=K)
+    jaxslosh xdmf DIR
+        jaxslosh.xdmf.write_xdmf(DIR)          (runs write it themselves)
     jaxslosh check CONFIG [--set k=v ...]
         jaxslosh.load_scene(CONFIG, {k: v, ...})
     jaxslosh plot DIR [--record CSV]
-        jaxslosh.plot.plot_results(DIR, record=CSV)
+        jaxslosh.plot.plot_results(DIR, record=CSV)   (plot_sweep(DIR) for a sweep)
     jaxslosh chart speed-accuracy [--out DIR] [--dx ...] [--small-dx ...]
         jaxslosh.chart.speed_accuracy(DIR, dx=..., small_dx=...)
 
 Bad input prints one line naming the field and exits with status 2; a run that goes bad
-prints the step, time and cause and exits with status 3, keeping DIR/results.h5.
+prints the step, time and cause and exits with status 3, keeping DIR/results.h5 (a sweep
+finishes its other cases first).
+
+Several hosts: start the same ``jaxslosh sweep ... --distributed`` on every host (with
+``--coordinator HOST:PORT --num-processes N --process-id I``, or under SLURM / Open MPI,
+which JAX detects); the case axis spans every host's devices and process 0 writes the file.
 """
 
 from __future__ import annotations
@@ -18,6 +30,8 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+
+import numpy as np
 
 __all__ = ["main"]
 
@@ -32,6 +46,33 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default=None, help="output folder (default runs/<name>/)")
     r.add_argument("--no-plot", action="store_true", help="do not write the PNG")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw = sub.add_parser("sweep", help="run the cases of a scene's [sweep] table as one batch")
+    sw.add_argument("config", help="scene TOML file with a [sweep] table")
+    sw.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                    help="override a scene key, or a sweep list: --set "
+                         "'sweep.pitch.phase_deg=[0, 90, 180]'")
+    sw.add_argument("--out", default=None, help="output folder (default runs/<name>/)")
+    sw.add_argument("--batch-size", type=int, default=None,
+                    help="cases per jitted call (default: all that fit in memory)")
+    sw.add_argument("--devices", type=int, default=None,
+                    help="shard the cases over the first N devices (default: all)")
+    sw.add_argument("--distributed", action="store_true",
+                    help="call jax.distributed.initialize() first (one process per host)")
+    sw.add_argument("--coordinator", default=None, help="HOST:PORT of process 0")
+    sw.add_argument("--num-processes", type=int, default=None)
+    sw.add_argument("--process-id", type=int, default=None)
+    sw.add_argument("--no-plot", action="store_true", help="do not write the PNG")
+    sw.add_argument("--quiet", action="store_true", help="no progress bars")
+    an = sub.add_parser("animate", help="animate the particle snapshots of DIR/results.h5 "
+                        "(MP4 with ffmpeg, else GIF)")
+    an.add_argument("run_dir")
+    an.add_argument("--color", choices=["pressure", "speed"], default="pressure")
+    an.add_argument("--out", default=None, help="file (.mp4 or .gif; default DIR/particles.*)")
+    an.add_argument("--fps", type=float, default=None, help="frames per second (default: "
+                    "real time, at most 30)")
+    an.add_argument("--case", type=int, default=None, help="case of a sweep")
+    xd = sub.add_parser("xdmf", help="(re)write DIR/results.xdmf for ParaView")
+    xd.add_argument("run_dir")
     c = sub.add_parser("check", help="validate a scene and print what it resolves to")
     c.add_argument("config")
     c.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
@@ -65,6 +106,26 @@ def main(argv: list[str] | None = None) -> int:
             return _check(args)
         if args.command == "run":
             return _run(args)
+        if args.command == "sweep":
+            return _sweep(args)
+        if args.command == "animate":
+            from jaxslosh.animate import animate
+
+            try:
+                path = animate(args.run_dir, out=args.out, color=args.color, fps=args.fps,
+                               case=args.case)
+            except ValueError as exc:
+                return _fail(str(exc), 2)
+            print(f"wrote {path}")
+            return 0
+        if args.command == "xdmf":
+            from jaxslosh.xdmf import write_xdmf
+
+            try:
+                print(f"wrote {write_xdmf(args.run_dir)}")
+            except ValueError as exc:
+                return _fail(str(exc), 2)
+            return 0
         if args.command == "chart":
             from jaxslosh.chart import speed_accuracy
 
@@ -82,8 +143,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {png} and {csv_path}")
             return 0
         if args.command == "plot":
-            from jaxslosh.plot import plot_results
+            from jaxslosh.io import SweepResults, load_results
+            from jaxslosh.plot import plot_results, plot_sweep
 
+            if isinstance(load_results(args.run_dir), SweepResults):
+                print(f"wrote {plot_sweep(args.run_dir, out=args.out)}")
+                return 0
             png, metrics = plot_results(args.run_dir, record=args.record, out=args.out)
             print(f"wrote {png}")
             if metrics:
@@ -108,6 +173,18 @@ def _check(args) -> int:
     from jaxslosh.particles import initial_fluid, walls
 
     scene = _scene(args)
+    if scene.sweep is not None:
+        from jaxslosh.batch import group_cases
+        from jaxslosh.scene import sweep_cases
+
+        cases = sweep_cases(scene)
+        groups = group_cases(cases)
+        print(f"{scene.name}: [sweep] of {len(cases)} cases ({scene.sweep.mode}) in "
+              f"{len(groups)} compiled group(s), all valid:")
+        for g, members in enumerate(groups):
+            for c in members:
+                print(f"  case {c.index:3d}  group {g}  {c.label}")
+        print("the base scene:")
     if scene.model == "auto":
         from jaxslosh.modal import choose_model
 
@@ -135,6 +212,9 @@ def _run(args) -> int:
     scene = _scene(args)
     if scene.record is not None:
         resolve_record(scene.record.file, scene.source)  # fail now, not after the run
+    if scene.sweep is not None:
+        print(f"{scene.name}: running the base scene; its [sweep] table of "
+              f"{scene.sweep.n_cases} cases runs with: jaxslosh sweep {args.config}")
     out = Path(args.out) if args.out else Path("runs") / scene.name
     try:
         res = run(scene, out=out, progress=not args.quiet, plot=False)
@@ -155,6 +235,48 @@ def _run(args) -> int:
         if metrics:
             print(f"probe {scene.record.probe}: RMS error {metrics['rms']:.4f} m, "
                   f"correlation {metrics['correlation']:.3f} against {scene.record.file}")
+    return 0
+
+
+def _sweep(args) -> int:
+    import jax
+
+    if args.distributed:
+        kw = {k: v for k, v in dict(coordinator_address=args.coordinator,
+                                    num_processes=args.num_processes,
+                                    process_id=args.process_id).items() if v is not None}
+        # CPU processes talk through gloo (GPUs use NCCL regardless of this setting).
+        jax.config.update("jax_cpu_collectives_implementation", "gloo")
+        jax.distributed.initialize(**kw)
+    from jaxslosh.batch import SweepError, sweep  # after initialize: jax-md starts JAX
+
+    scene = _scene(args)
+    if scene.sweep is None:
+        return _fail(f"{args.config}: no [sweep] table; add one (see README, Sweeps) or "
+                     "give one with --set 'sweep.surge.amplitude=[0.01, 0.02]'", 2)
+    devices = jax.devices()
+    if args.devices is not None:
+        if not 1 <= args.devices <= len(devices):
+            return _fail(f"--devices: must be 1..{len(devices)} (got {args.devices})", 2)
+        devices = devices[:args.devices]
+    if args.batch_size is not None and args.batch_size < 1:
+        return _fail(f"--batch-size: must be >= 1 (got {args.batch_size})", 2)
+    out = Path(args.out) if args.out else Path("runs") / scene.name
+    try:
+        res = sweep(scene, out=out, progress=not args.quiet, plot=not args.no_plot,
+                    batch_size=args.batch_size, devices=devices)
+    except SweepError as exc:
+        print(f"jaxslosh: some cases failed: {exc}\n  the others completed; all is in "
+              f"{out / 'results.h5'}", file=sys.stderr)
+        return 3
+    if jax.process_index() == 0:
+        print(f"wrote {res.path} ({len(res.labels)} cases, "
+              f"{res.attrs.get('wall_time_s', 0.0):.1f} s wall)")
+        peak = np.nanmax(res.elevation[:, :, 0], axis=1) if res.elevation.shape[2] else []
+        for label, status, e in zip(res.labels, res.cases["status"], peak, strict=False):
+            print(f"  {label:40s} max elevation {e:8.4f} m  {status}")
+        if not args.no_plot:
+            print(f"wrote {out / 'sweep.png'}")
     return 0
 
 

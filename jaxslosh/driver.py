@@ -52,13 +52,14 @@ class Simulation:
     outputs_per_chunk: int
     n_outputs: int
 
-    def measure(self, state: SPHState, params: SPHParams, rebuilds=0):
+    def measure(self, state: SPHState, params: SPHParams, rebuilds=0, motion=None):
         """Probe elevations (P,), sensor pressures (S,) and health scalars of a state."""
         sys = self.system
+        motion = sys.motion if motion is None else motion
         volume = sys.fluid_mass / state.density
         elevation = probe_elevation(self.probe_geometry, state.position, volume)
         p = pressure_from_density(state.density, params)
-        pressure = sensor_readings(self.sensor_points, sys.motion, sys.time_of(state.step),
+        pressure = sensor_readings(self.sensor_points, motion, sys.time_of(state.step),
                                    state.position, state.density, p, params.h)
         tank = self.scene.tank
         x, z = state.position[:, 0], state.position[:, 1]

@@ -134,14 +134,15 @@ class SPHSystem:
         return jnp.concatenate([fluid_position, self.wall_position], axis=0)
 
     # ------------------------------------------------------------------ rates (eqs. 7-9, 17)
-    def wall_pressure(self, params: SPHParams, position, density, step, idx):
+    def wall_pressure(self, params: SPHParams, position, density, step, idx, motion=None):
         """Wall-particle pressure (Nw,) by eq. (17) from the fluid neighbours in ``idx``."""
+        motion = self.motion if motion is None else motion
         nf = self.n_fluid
         idx_w = idx[nf:]
         mask = idx_w < nf
         j = jnp.where(mask, idx_w, 0)
         p_f = pressure_from_density(density, params)
-        force = body_force(self.motion, self.time_of(step), self.wall_position)
+        force = body_force(motion, self.time_of(step), self.wall_position)
         p_w, _ = sensor_pressure(self.wall_position, force, position[j], density[j], p_f[j],
                                  mask, params.h)
         return p_w
@@ -163,13 +164,15 @@ class SPHSystem:
         return continuity_rate(position, velocity, self.all_positions(position)[j], vel_all[j],
                                m_j, mask, params.h)
 
-    def acceleration(self, params: SPHParams, position, velocity, density, step, idx):
+    def acceleration(self, params: SPHParams, position, velocity, density, step, idx,
+                     motion: Motion | None = None):
         """dv/dt (Nf, 2) of the fluid particles: eq. (8) with (9), walls by eq. (17), plus the
         tank-frame body force (14)-(15). A wall particle's mass is rho_w V_w, so that its
         pressure term m_w p_w / rho_w^2 = V_w p_w / rho_w matches that of a fluid particle."""
+        motion = self.motion if motion is None else motion
         nf, nw = self.n_fluid, self.n_wall
         p_f = pressure_from_density(density, params)
-        p_w = self.wall_pressure(params, position, density, step, idx)
+        p_w = self.wall_pressure(params, position, density, step, idx, motion)
         rho_w = density_from_pressure(p_w, params)
         idx_f = idx[:nf]
         mask = idx_f < nf + nw
@@ -191,40 +194,54 @@ class SPHSystem:
             sw_f = sw_j = None
         acc = momentum_rate(position, velocity, density, p_f, sw_f,
                             pos_j, vel_j, rho_j, p_j, m_j, sw_j, mask, params)
-        return acc + body_force(self.motion, self.time_of(step), position, velocity)
+        return acc + body_force(motion, self.time_of(step), position, velocity)
 
     def time_of(self, step):
         """Time (s) of a step count, in the working dtype."""
         return jnp.asarray(step, self.dtype) * jnp.asarray(self.dt, self.dtype)
 
     # ------------------------------------------------------------------ init and step
-    def init(self, params: SPHParams | None = None, nbrs=None):
+    def init(self, params: SPHParams | None = None, nbrs=None, motion: Motion | None = None,
+             velocity=None):
         """(initial SPHState, neighbour list), with the rates at t = 0 for the first kick.
-        ``nbrs`` is a neighbour list for the initial positions (default: a fresh one)."""
+        ``nbrs`` is a neighbour list for the initial positions (default: a fresh one);
+        ``motion`` and the initial ``velocity`` (Nf, 2) default to the scene's."""
         params = self.params if params is None else params
+        velocity = self.initial_velocity if velocity is None else velocity
         if nbrs is None:
             nbrs = self.neighbors.allocate(self.all_positions(self.initial_position))
         step0 = jnp.zeros((), jnp.int32)
-        drho = self.density_rate(params, self.initial_position, self.initial_velocity,
+        drho = self.density_rate(params, self.initial_position, velocity,
                                  self.initial_density, nbrs.idx)
-        acc = self.acceleration(params, self.initial_position, self.initial_velocity,
-                                self.initial_density, step0, nbrs.idx)
-        state = SPHState(self.initial_position, self.initial_velocity, self.initial_density,
+        acc = self.acceleration(params, self.initial_position, velocity,
+                                self.initial_density, step0, nbrs.idx, motion)
+        state = SPHState(self.initial_position, velocity, self.initial_density,
                          acc, drho, step0)
         return state, nbrs
 
-    def step(self, state: SPHState, nbrs, params: SPHParams):
-        """One kick-drift-kick step (module docstring). Pure: (state, nbrs) -> (state, nbrs)."""
+    def drift(self, state: SPHState):
+        """First half of a step: (v^{n+1/2}, r^{n+1}) by the kick and the drift."""
         dt = jnp.asarray(self.dt, self.dtype)
         v_half = state.velocity + 0.5 * dt * state.acceleration          # kick
-        position = state.position + dt * v_half                          # drift
+        return v_half, state.position + dt * v_half                      # drift
+
+    def complete(self, state: SPHState, v_half, position, nbrs, params: SPHParams,
+                 motion: Motion | None = None) -> SPHState:
+        """Second half of a step, given the neighbour list of the drifted positions: the
+        density drift (eq. 7), the forces at t^{n+1} (eqs. 8-9, 14-17) and the last kick."""
+        dt = jnp.asarray(self.dt, self.dtype)
         step = state.step + 1
-        nbrs = self.neighbors.update(self.all_positions(position), nbrs)
         drho = self.density_rate(params, position, v_half, state.density, nbrs.idx)  # (7)
         density = state.density + dt * drho                              # drift (density)
-        acc = self.acceleration(params, position, v_half, density, step, nbrs.idx)
-        new = SPHState(position, v_half + 0.5 * dt * acc, density, acc, drho, step)  # kick
-        return new, nbrs
+        acc = self.acceleration(params, position, v_half, density, step, nbrs.idx, motion)
+        return SPHState(position, v_half + 0.5 * dt * acc, density, acc, drho, step)  # kick
+
+    def step(self, state: SPHState, nbrs, params: SPHParams, motion: Motion | None = None):
+        """One kick-drift-kick step (module docstring). Pure: (state, nbrs) -> (state, nbrs).
+        The neighbour list is updated (rebuilt only if needed) at the drifted positions."""
+        v_half, position = self.drift(state)
+        nbrs = self.neighbors.update(self.all_positions(position), nbrs)
+        return self.complete(state, v_half, position, nbrs, params, motion), nbrs
 
 
 def make_params(scene: Scene, dtype) -> SPHParams:
@@ -252,7 +269,7 @@ def make_system(scene: Scene) -> SPHSystem:
                                   scene.numerics.skin * scene.numerics.dx)
     arr = lambda v: jnp.asarray(v, dtype)  # noqa: E731
     return SPHSystem(
-        scene=scene, motion=make_motion(scene), params=params, dtype=dtype, dt=dt,
+        scene=scene, motion=make_motion(scene, dtype=dtype), params=params, dtype=dtype, dt=dt,
         steps_per_output=int(round(scene.run.output_interval / dt)), spacing=fluid.spacing,
         fluid_mass=arr(fluid.mass), initial_position=arr(fluid.position),
         initial_velocity=arr(fluid.velocity), initial_density=arr(fluid.density),

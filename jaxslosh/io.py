@@ -20,6 +20,9 @@ Layout (SI units; T output times, P probes, S sensors, Nf fluid and Nw wall part
                                (SPH only: the modal models write no health group)
     snapshots/<k>/    position (Nf, 2) m, velocity (Nf, 2) m/s, density (Nf,) kg/m^3,
                       pressure (Nf,) Pa; attrs time (s), step
+    snapshots/vertices (Nf, 1) particle indices (the Polyvertex topology of results.xdmf)
+
+results.xdmf beside it references the snapshots for ParaView (:mod:`jaxslosh.xdmf`).
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-__all__ = ["ResultsWriter", "Results", "load_results"]
+__all__ = ["ResultsWriter", "Results", "SweepWriter", "SweepResults", "load_results"]
 
 _SERIES = {
     "probes": ("elevation",),
@@ -40,7 +43,24 @@ _SERIES = {
 }
 
 
-class ResultsWriter:
+class _H5Writer:
+    """What both writers share: root attributes and the final status."""
+
+    file: h5py.File
+
+    def set_attrs(self, **attrs) -> None:
+        for k, v in attrs.items():
+            self.file.attrs[k] = v
+        self.file.flush()
+
+    def close(self, status: str) -> None:
+        if self.file.id.valid:
+            self.file.attrs["status"] = status
+            self.file.flush()
+            self.file.close()
+
+
+class ResultsWriter(_H5Writer):
     """Appends output rows to results.h5 and flushes after each chunk, so a crash or a kill
     keeps everything written before it."""
 
@@ -83,24 +103,22 @@ class ResultsWriter:
         self.file.flush()
 
     def snapshot(self, time: float, step: int, **fields: np.ndarray) -> None:
+        """Particle fields at one time; rewrites results.xdmf (ParaView) to include it."""
+        from jaxslosh.xdmf import write_xdmf
+
         g = self.file.create_group(f"snapshots/{self.n_snapshots:05d}")
         g.attrs["time"] = float(time)
         g.attrs["step"] = int(step)
         for k, v in fields.items():
             g.create_dataset(k, data=np.asarray(v))
+        if "vertices" not in self.file["snapshots"] and "position" in fields:
+            n = np.asarray(fields["position"]).shape[0]
+            self.file.create_dataset("snapshots/vertices",
+                                     data=np.arange(n, dtype=np.int32).reshape(n, 1))
         self.n_snapshots += 1
         self.file.flush()
+        write_xdmf(self.file)
 
-    def set_attrs(self, **attrs) -> None:
-        for k, v in attrs.items():
-            self.file.attrs[k] = v
-        self.file.flush()
-
-    def close(self, status: str) -> None:
-        if self.file.id.valid:
-            self.file.attrs["status"] = status
-            self.file.flush()
-            self.file.close()
 
 
 def _extend(ds, rows):
@@ -132,15 +150,31 @@ class Results:
     def snapshot(self, k: int) -> dict[str, np.ndarray]:
         """Snapshot ``k`` (negative counts from the end) as a dict of arrays plus ``time``."""
         with h5py.File(self.path, "r", locking=False) as f:
-            names = sorted(f["snapshots"])
+            names = sorted(n for n in f["snapshots"] if n != "vertices")
             g = f["snapshots"][names[k]]
             out = {name: g[name][()] for name in g}
             out["time"] = float(g.attrs["time"])
         return out
 
 
-def load_results(path: str | Path) -> Results:
-    """Read ``DIR/results.h5`` (or the file itself) into a :class:`Results`."""
+def load_if_complete(out: str | Path, scene) -> Results | SweepResults | None:
+    """The results in ``out`` if they are a completed run of exactly ``scene`` (same resolved
+    TOML), else None: lets scripts and charts reuse runs instead of repeating them."""
+    from jaxslosh.scene import scene_to_toml
+
+    path = Path(out) / "results.h5"
+    try:
+        with h5py.File(path, "r", locking=False) as f:
+            same = (f.attrs.get("config_toml") == scene_to_toml(scene)
+                    and f.attrs.get("status") == "completed")
+    except OSError:
+        return None
+    return load_results(path) if same else None
+
+
+def load_results(path: str | Path) -> Results | SweepResults:
+    """Read ``DIR/results.h5`` (or the file itself) into a :class:`Results`, or a
+    :class:`SweepResults` if it holds a sweep (a ``cases`` group)."""
     path = Path(path)
     if path.is_dir():
         path = path / "results.h5"
@@ -148,9 +182,11 @@ def load_results(path: str | Path) -> Results:
         raise FileNotFoundError(f"{path}: no results file")
     # No file lock: a run in progress can be read (it flushes after every chunk).
     with h5py.File(path, "r", locking=False) as f:
+        if "cases" in f:
+            return _load_sweep(path, f)
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
         health = {k: f["health"][k][()] for k in f["health"]} if "health" in f else {}
-        snaps = sorted(f["snapshots"])
+        snaps = sorted(k for k in f["snapshots"] if k != "vertices")
         snap_t = np.array([f["snapshots"][s].attrs["time"] for s in snaps])
         return Results(
             path=path, attrs=attrs,
@@ -159,3 +195,195 @@ def load_results(path: str | Path) -> Results:
             sensor_time=f["sensors/time"][()], sensor_position=f["sensors/position"][()],
             pressure=f["sensors/pressure"][()], wall_position=f["walls/position"][()],
             health=health, snapshot_times=snap_t)
+
+
+# --------------------------------------------------------------------------------------------
+# Sweeps: one results.h5 with a leading case axis
+# --------------------------------------------------------------------------------------------
+#
+# Layout (C cases; the rest as above):
+#
+#     /                  attrs: as a single run (config_toml is the scene with its [sweep]),
+#                               plus n_cases, n_groups, sweep_mode, sweep_keys
+#     probes/time (T,), probes/x (P,), probes/elevation (C, T, P)   NaN where not computed
+#     sensors/time (T,), sensors/position (S, 2), sensors/pressure (C, T, S)
+#     health/time (T,), health/<name> (C, T)                        (SPH only)
+#     cases/label (C,)        human-readable label of each case
+#     cases/<key> (C,)        the value of each swept key, e.g. cases/pitch.phase_deg
+#     cases/status (C,)       "pending" | "completed" | "failed: step N, t = T s: cause"
+#     cases/group (C,)        the compiled batch group of each case
+#     cases/dt, cases/n_fluid, cases/n_wall, cases/h, cases/sound_speed (C,)   (SPH)
+#     cases/config_toml (C,)  the resolved scene of each case
+#     snapshots/<k>/<c>/      position, velocity, density, pressure of case c; attrs time
+
+
+class SweepWriter(_H5Writer):
+    """Writes a sweep's results.h5: every dataset is allocated at its full size (NaN) at the
+    start and filled as batches advance, with a flush after every write."""
+
+    def __init__(self, path: Path, scene, cases, groups, times, health: bool = True):
+        from jaxslosh import __version__
+        from jaxslosh.scene import scene_to_toml
+
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        f = self.file = h5py.File(self.path, "w")
+        n, t = len(cases), len(times)
+        p, s = len(scene.probes.x), len(scene.sensors.positions)
+        for k, v in dict(config_toml=scene_to_toml(scene), jaxslosh_version=__version__,
+                         model=scene.model, name=scene.name, omega1=scene.omega1, n_cases=n,
+                         n_groups=len(groups), sweep_mode=scene.sweep.mode if scene.sweep else "",
+                         sweep_keys=",".join(scene.sweep.keys) if scene.sweep else "",
+                         scene_source=scene.source or "", status="running").items():
+            f.attrs[k] = v
+        self.groups = ("probes", "sensors") + (("health",) if health else ())
+        for group in self.groups:
+            f.create_dataset(f"{group}/time", data=np.asarray(times, float))
+        f.create_dataset("probes/x", data=np.asarray(scene.probes.x, float).reshape(p))
+        f.create_dataset("sensors/position",
+                         data=np.asarray(scene.sensors.positions, float).reshape(s, 2))
+        nan = dict(dtype="f8", fillvalue=np.nan)
+        f.create_dataset("probes/elevation", shape=(n, t, p), chunks=(1, min(t, 4096), p) if p
+                         else None, **nan)
+        f.create_dataset("sensors/pressure", shape=(n, t, s), chunks=(1, min(t, 4096), s) if s
+                         else None, **nan)
+        if health:
+            for name in _SERIES["health"]:
+                f.create_dataset(f"health/{name}", shape=(n, t), chunks=(1, min(t, 4096)), **nan)
+        text = h5py.string_dtype()
+        c = f.create_group("cases")
+        c.create_dataset("label", data=np.array([x.label for x in cases], dtype=object),
+                         dtype=text)
+        c.create_dataset("status", data=np.array(["pending"] * n, dtype=object), dtype=text)
+        c.create_dataset("config_toml", data=np.array([scene_to_toml(x.scene) for x in cases],
+                                                      dtype=object), dtype=text)
+        group_of = np.zeros(n, int)
+        for g, members in enumerate(groups):
+            group_of[[m.index for m in members]] = g
+        c.create_dataset("group", data=group_of)
+        for key in (scene.sweep.keys if scene.sweep else ()):
+            values = [x.values[key] for x in cases]
+            if all(isinstance(v, int | float) and not isinstance(v, bool) for v in values):
+                c.create_dataset(key, data=np.asarray(values, float))
+            else:
+                c.create_dataset(key, data=np.array([str(v) for v in values], dtype=object),
+                                 dtype=text)
+        for name in ("dt", "h", "sound_speed", "n_fluid", "n_wall", "steps_per_output"):
+            c.create_dataset(name, shape=(n,), **nan)
+        f.create_group("snapshots")
+        f.flush()
+
+    def write_rows(self, cases, row: int, series: dict[str, np.ndarray]) -> None:
+        """Rows ``row, row + 1, ...`` of the listed cases: arrays (len(cases), n, ...)."""
+        order = np.argsort(cases)
+        idx = list(np.asarray(cases)[order])
+        for key, rows in series.items():
+            rows = np.asarray(rows, float)[order]
+            ds = self.file[key]
+            ds[idx, row:row + rows.shape[1]] = rows
+        self.file.flush()
+
+    def set_case_status(self, case: int, status: str) -> None:
+        self.file["cases/status"][case] = status
+        self.file.flush()
+
+    def set_group_attrs(self, cases, group: int, system, **extra) -> None:
+        sc = system.scene
+        c = self.file["cases"]
+        for name, v in dict(dt=system.dt, h=sc.smoothing_length, sound_speed=sc.sound_speed,
+                            n_fluid=system.n_fluid, n_wall=system.n_wall,
+                            steps_per_output=system.steps_per_output).items():
+            for i in cases:
+                c[name][i] = v
+        for k, v in extra.items():
+            self.file.attrs[f"batch_{min(cases)}-{max(cases)}_{k}"] = v   # one jitted call
+        self.file.flush()
+
+    def snapshot(self, row: int, time: float, cases, **fields: np.ndarray) -> None:
+        """Particle fields of the listed cases (arrays (len(cases), Nf, ...)) at output
+        ``row``."""
+        g = self.file.require_group(f"snapshots/{row:06d}")
+        g.attrs["time"] = float(time)
+        for j, case in enumerate(cases):
+            sub = g.require_group(f"{case:04d}")
+            for k, v in fields.items():
+                sub.create_dataset(k, data=np.asarray(v[j]))
+        self.file.flush()
+
+
+
+@dataclass(frozen=True)
+class SweepResults:
+    """A sweep's results.h5 as numpy arrays with a leading case axis (C): ``elevation``
+    (C, T, P) m, ``pressure`` (C, T, S) Pa, ``health`` {name: (C, T)}, ``cases``
+    {name: (C,)} (labels, swept values, status, dt, ...)."""
+
+    path: Path
+    attrs: dict[str, Any]
+    time: np.ndarray
+    probe_x: np.ndarray
+    elevation: np.ndarray
+    sensor_position: np.ndarray
+    pressure: np.ndarray
+    health: dict[str, np.ndarray]
+    cases: dict[str, np.ndarray]
+    snapshot_times: np.ndarray
+
+    @property
+    def status(self) -> str:
+        return str(self.attrs.get("status", ""))
+
+    @property
+    def labels(self) -> list[str]:
+        return list(self.cases["label"])
+
+    @property
+    def swept_keys(self) -> list[str]:
+        keys = self.attrs.get("sweep_keys", "")
+        return keys.split(",") if keys else []
+
+    def snapshot(self, k: int, case: int) -> dict[str, np.ndarray]:
+        """Snapshot ``k`` (negative counts from the end) of case ``case``, plus ``time``."""
+        with h5py.File(self.path, "r", locking=False) as f:
+            names = sorted(f["snapshots"])
+            g = f["snapshots"][names[k]]
+            sub = g[f"{case:04d}"]
+            out = {name: sub[name][()] for name in sub}
+            out["time"] = float(g.attrs["time"])
+        return out
+
+    def to_xarray(self):
+        """An ``xarray.Dataset`` with dims (case, time, probe | sensor) and the swept values
+        as case coordinates (needs ``pip install xarray``)."""
+        try:
+            import xarray as xr
+        except ImportError:
+            raise ImportError("to_xarray needs xarray: pip install xarray") from None
+        coords = {"case": np.arange(len(self.labels)), "time": self.time,
+                  "probe_x": ("probe", self.probe_x), "label": ("case", self.cases["label"])}
+        for key in self.swept_keys:
+            coords[key] = ("case", self.cases[key])
+        data = {"elevation": (("case", "time", "probe"), self.elevation),
+                "pressure": (("case", "time", "sensor"), self.pressure)}
+        data.update({f"health_{k}": (("case", "time"), v) for k, v in self.health.items()})
+        return xr.Dataset(data, coords=coords, attrs={k: v for k, v in self.attrs.items()
+                                                       if isinstance(v, str | int | float)})
+
+
+def _load_sweep(path: Path, f) -> SweepResults:
+    def decode(a):
+        a = np.asarray(a)
+        if a.dtype == object or a.dtype.kind in "SO":
+            return np.array([x.decode() if isinstance(x, bytes) else x for x in a], dtype=object)
+        return a
+
+    attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+    snaps = sorted(f["snapshots"])
+    return SweepResults(
+        path=path, attrs=attrs, time=f["probes/time"][()], probe_x=f["probes/x"][()],
+        elevation=f["probes/elevation"][()], sensor_position=f["sensors/position"][()],
+        pressure=f["sensors/pressure"][()],
+        health={k: f["health"][k][()] for k in f["health"] if k != "time"} if "health" in f
+        else {},
+        cases={k: decode(f["cases"][k][()]) for k in f["cases"]},
+        snapshot_times=np.array([f["snapshots"][s].attrs["time"] for s in snaps]))

@@ -25,14 +25,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import jax
 import jax.numpy as jnp
 
 from jaxslosh.scene import Pitch, Scene, Surge
 
-__all__ = ["Motion", "make_motion", "body_force", "ramp_factor"]
+__all__ = ["Harmonic", "Motion", "harmonic", "make_motion", "body_force", "ramp_factor"]
 
 
 def ramp_factor(t, ramp: float):
@@ -43,33 +43,47 @@ def ramp_factor(t, ramp: float):
     return 0.5 * (1.0 - jnp.cos(math.pi * s))
 
 
-def _harmonic(amplitude: float, omega: float, phase: float, start: str, ramp: float
-              ) -> Callable:
-    """q(t) = ramp(t) * A sin(omega t + phase)            (start = "sine", eqs. 12-13)
-       q(t) = ramp(t) * A [cos(omega t + phase) - cos phase]   (start = "rest")."""
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class Harmonic:
+    """One harmonic motion q(t) (surge in m, pitch in rad), a pytree whose amplitude, angular
+    frequency and phase are traced arrays (so a batch of cases can vmap over them):
 
-    def q(t):
-        if start == "sine":
-            base = amplitude * jnp.sin(omega * t + phase)
+        start = "sine":  q(t) = ramp(t) A sin(omega t + phase)               (eqs. 12-13)
+        start = "rest":  q(t) = ramp(t) A [cos(omega t + phase) - cos phase]
+
+    ``start`` and ``ramp`` (s) are static: they change the traced program, not a value in it.
+    """
+
+    amplitude: jax.Array      # m (surge) or rad (pitch)
+    frequency: jax.Array      # omega, rad/s
+    phase: jax.Array          # rad
+    start: str = field(default="sine", metadata=dict(static=True))
+    ramp: float = field(default=0.0, metadata=dict(static=True))
+
+    def __call__(self, t):
+        arg = self.frequency * t + self.phase
+        if self.start == "sine":
+            base = self.amplitude * jnp.sin(arg)
         else:
-            base = amplitude * (jnp.cos(omega * t + phase) - math.cos(phase))
-        return ramp_factor(t, ramp) * base
-
-    return q
+            base = self.amplitude * (jnp.cos(arg) - jnp.cos(self.phase))
+        return ramp_factor(t, self.ramp) * base
 
 
+@jax.tree_util.register_dataclass
 @dataclass(frozen=True)
 class Motion:
-    """The rigid tank motion of one scene: callables of time t (s) and static flags.
+    """The rigid tank motion of one scene (a pytree; stack several to vmap over cases).
 
-    ``surge(t)`` is x_s in m, ``pitch(t)`` is theta in rad; ``None`` where the scene has none.
-    ``center`` is the tank-fixed rotation centre (m).
+    ``surge(t)`` is x_s in m, ``pitch(t)`` is theta in rad (each a :class:`Harmonic`, or any
+    callable of t); ``None`` where the scene has none, which specialises the body force at
+    trace time. ``center`` is the tank-fixed rotation centre (m), ``gravity`` g (m/s^2).
     """
 
     surge: Callable | None
     pitch: Callable | None
-    center: tuple[float, float]
-    gravity: float
+    center: tuple[float, float] = field(metadata=dict(static=True))
+    gravity: float = field(metadata=dict(static=True))
 
     def surge_kinematics(self, t):
         """(x_s, xd_s, xdd_s) at time t, by forward-mode autodiff of x_s(t)."""
@@ -90,18 +104,31 @@ def _derivatives(q: Callable | None, t):
     return value, velocity, acceleration
 
 
-def make_motion(scene: Scene) -> Motion:
-    """Build the :class:`Motion` of a scene (frequencies resolved, phases in radians)."""
+def harmonic(scene: Scene, m: Surge | Pitch | None, dtype=None) -> Harmonic | None:
+    """The :class:`Harmonic` of a [surge] or [pitch] table (frequency resolved, phase and
+    pitch amplitude in radians); ``None`` without the table."""
+    if m is None:
+        return None
+    amplitude = m.amplitude if isinstance(m, Surge) else math.radians(m.amplitude_deg)
+    a = (lambda v: float(v)) if dtype is None else (lambda v: jnp.asarray(v, dtype))  # noqa: E731
+    return Harmonic(amplitude=a(amplitude), frequency=a(scene.motion_frequency(m)),
+                    phase=a(math.radians(m.phase_deg)), start=m.start, ramp=m.ramp)
 
-    def build(m: Surge | Pitch | None, amplitude: float) -> Callable | None:
-        if m is None or amplitude == 0.0:
+
+def make_motion(scene: Scene, keep_zero: bool = False, dtype=None) -> Motion:
+    """Build the :class:`Motion` of a scene. A motion of zero amplitude is dropped
+    (specialised away) unless ``keep_zero``: a batch keeps it so that all its cases share one
+    traced program."""
+
+    def build(m: Surge | Pitch | None) -> Harmonic | None:
+        if m is None:
             return None
-        return _harmonic(amplitude, scene.motion_frequency(m), math.radians(m.phase_deg),
-                         m.start, m.ramp)
+        amplitude = m.amplitude if isinstance(m, Surge) else m.amplitude_deg
+        if amplitude == 0.0 and not keep_zero:
+            return None
+        return harmonic(scene, m, dtype)
 
-    surge = build(scene.surge, scene.surge.amplitude if scene.surge else 0.0)
-    pitch = build(scene.pitch, math.radians(scene.pitch.amplitude_deg) if scene.pitch else 0.0)
-    return Motion(surge=surge, pitch=pitch, center=scene.pitch_center,
+    return Motion(surge=build(scene.surge), pitch=build(scene.pitch), center=scene.pitch_center,
                   gravity=scene.fluid.gravity)
 
 

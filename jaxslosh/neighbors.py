@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jax_md import partition, space
@@ -29,6 +30,7 @@ class NeighborSearch:
     """jax-md neighbour functions for one particle layout (static, not a pytree)."""
 
     fns: partition.NeighborListFns
+    rebuild_fns: partition.NeighborListFns   # same list radius, rebuilds unconditionally
     offset: np.ndarray        # (2,) m, added to tank coordinates
     box: np.ndarray           # (2,) m, size of the search domain
     cutoff: float             # interaction radius 3h (m)
@@ -62,6 +64,34 @@ class NeighborSearch:
         """Update (rebuilding only if needed) inside jit."""
         return self.fns.update(positions + self.offset, nbrs)
 
+    # ---------------------------------------------------------------- batches of cases
+    def allocate_batch(self, positions, capacity: int | None = None, exact: bool = False):
+        """One list per case for ``positions`` (C, N, 2), stacked, with a single capacity
+        (that of the most crowded case, or at least ``capacity``; exactly ``capacity`` with
+        ``exact=True``, which may overflow: used to test the recovery) so that the batch is
+        one pytree. Host-side (not jittable), like :meth:`allocate`."""
+        q = np.asarray(positions) + self.offset
+        lists = [self.fns.allocate(jnp.asarray(qc)) for qc in q]
+        slots = max([nb.max_occupancy for nb in lists] + [capacity or 0])
+        if exact and capacity is not None:
+            slots = capacity
+        cells = max(nb.cell_list_capacity or 0 for nb in lists) or None
+        template = dataclasses.replace(lists[0], max_occupancy=int(slots),
+                                       cell_list_capacity=cells)
+        return _rebuild_all(self.rebuild_fns, jnp.asarray(q), template)
+
+    def update_batch(self, positions, nbrs):
+        """Update a batch of lists (C, N, ...) inside jit with one shared criterion: all are
+        rebuilt when any particle of any case has moved more than skin / 2 since the last
+        build, else none is. (jax-md's own per-list test would become a rebuild at every
+        step under vmap.) Returns (lists, rebuilt)."""
+        q = positions + self.offset
+        moved = jnp.max(jnp.sum((q - nbrs.reference_position) ** 2, axis=-1))
+        rebuild = moved > (0.5 * self.skin) ** 2
+        new = jax.lax.cond(rebuild, lambda nb: jax.vmap(self.rebuild_fns.update)(q, nb),
+                           lambda nb: nb, nbrs)
+        return new, rebuild
+
     def inside(self, positions):
         """Boolean (N,): inside the search domain (outside it the cell list is not valid)."""
         q = positions + self.offset
@@ -80,4 +110,17 @@ def make_neighbor_search(lower: np.ndarray, upper: np.ndarray, h: float, skin: f
         displacement, jnp.asarray(box), r_cutoff=cutoff, dr_threshold=skin,
         capacity_multiplier=capacity_multiplier, format=partition.NeighborListFormat.Dense,
         mask_self=True)
-    return NeighborSearch(fns=fns, offset=offset, box=box, cutoff=cutoff, skin=skin)
+    # dr_threshold = 0 makes jax-md rebuild on every call; its list radius is then r_cutoff,
+    # so r_cutoff = cutoff + skin gives the same list as ``fns`` builds.
+    rebuild_fns = partition.neighbor_list(
+        displacement, jnp.asarray(box), r_cutoff=cutoff + skin, dr_threshold=0.0,
+        capacity_multiplier=capacity_multiplier, format=partition.NeighborListFormat.Dense,
+        mask_self=True)
+    return NeighborSearch(fns=fns, rebuild_fns=rebuild_fns, offset=offset, box=box,
+                          cutoff=cutoff, skin=skin)
+
+
+def _rebuild_all(rebuild_fns, q, template):
+    """Rebuild ``template`` (a list whose static capacities are kept) at each case's
+    positions q (C, N, 2)."""
+    return jax.jit(jax.vmap(rebuild_fns.update, in_axes=(0, None)))(q, template)

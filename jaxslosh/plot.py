@@ -15,7 +15,7 @@ import numpy as np  # noqa: E402
 from jaxslosh.io import load_results  # noqa: E402
 from jaxslosh.records import compare, load_record, resolve_record  # noqa: E402
 
-__all__ = ["plot_results", "record_of"]
+__all__ = ["plot_results", "plot_sweep", "record_of"]
 
 
 def record_of(results, record: str | None = None):
@@ -76,3 +76,42 @@ def plot_results(run_dir: str | Path, record: str | None = None, out: str | Path
 def _spacing(res) -> str:
     s = np.atleast_1d(res.attrs.get("spacing", [np.nan]))
     return f"{float(s[0]):.4g} m"
+
+
+MAX_PANELS = 8
+
+
+def plot_sweep(run_dir: str | Path, out: str | Path | None = None, probe: int = 0) -> Path:
+    """Plot a sweep's results.h5: one panel per case (shared time axis) for up to 8 cases,
+    else the maximum elevation at probe ``probe`` against the first swept key."""
+    res = load_results(run_dir)
+    run_dir = res.path.parent
+    n = len(res.labels)
+    if n <= MAX_PANELS:
+        fig, axes = plt.subplots(n, 1, figsize=(10, 1.9 * n + 0.8), sharex=True, sharey=True,
+                                 squeeze=False)
+        for c, ax in enumerate(axes[:, 0]):
+            ax.plot(res.time, res.elevation[c, :, probe], lw=1.1)
+            ax.axhline(0.0, color="0.7", lw=0.6)
+            status = str(res.cases["status"][c])
+            ax.set_title(f"({chr(97 + c)}) {res.labels[c]}"
+                         + ("" if status == "completed" else f" [{status[:60]}]"),
+                         fontsize=9, loc="left")
+            ax.set_ylabel("elev. (m)")
+        axes[-1, 0].set_xlabel("time (s)")
+    else:
+        fig, ax = plt.subplots(figsize=(8, 4.5))
+        key = next((k for k in res.swept_keys if res.cases[k].dtype.kind == "f"), None)
+        x = res.cases[key] if key else np.arange(n)
+        ax.plot(x, np.nanmax(res.elevation[:, :, probe], axis=1), "o-",
+                label=f"{res.attrs.get('model', 'sph')}: max elevation")
+        ax.set_xlabel(key or "case")
+        ax.set_ylabel(f"max elevation at x = {res.probe_x[probe]:g} m (m)")
+        ax.legend()
+    fig.suptitle(f"{res.attrs.get('name', '')}: {n} cases ({res.attrs.get('model', '')}), "
+                 f"status {res.status[:40]}", fontsize=10)
+    fig.tight_layout()
+    png = Path(out) if out else run_dir / "sweep.png"
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return png

@@ -34,6 +34,9 @@ __all__ = [
     "Record",
     "Modal",
     "RunControl",
+    "Sweep",
+    "SweepCase",
+    "sweep_cases",
     "load_scene",
     "scene_from_dict",
     "scene_to_toml",
@@ -221,6 +224,58 @@ class RunControl:
                                   "and end only)", unit="s", lo=0)
 
 
+SWEEP_MODES = ("grid", "zip")
+_SWEEP_RESERVED = ("mode", "labels", "batch_size")
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """The [sweep] table: values of scalar scene keys, run as one batch (``jaxslosh sweep``).
+
+    Every other key of the table is a dotted scene key with a list of values, e.g.
+    ``"pitch.phase_deg" = [0.0, 90.0, 180.0]`` (or the TOML dotted form
+    ``pitch.phase_deg = [...]``). ``mode = "grid"`` runs every combination (the first key
+    varies slowest); ``mode = "zip"`` runs the i-th values of all keys together (equal
+    lengths). ``labels`` names the cases (default: their key=value pairs); ``batch_size``
+    caps the cases per jitted batch (default: as many as fit in memory).
+    """
+
+    parameters: tuple[tuple[str, tuple[Any, ...]], ...]
+    mode: str = "grid"
+    labels: tuple[str, ...] | None = None
+    batch_size: int | None = None
+
+    @property
+    def keys(self) -> tuple[str, ...]:
+        return tuple(k for k, _ in self.parameters)
+
+    @property
+    def n_cases(self) -> int:
+        lengths = [len(v) for _, v in self.parameters]
+        return math.prod(lengths) if self.mode == "grid" else lengths[0]
+
+    def case_values(self) -> list[dict[str, Any]]:
+        """One {dotted key: value} dict per case, in case order."""
+        keys = self.keys
+        if self.mode == "zip":
+            return [dict(zip(keys, vals, strict=True))
+                    for vals in zip(*(v for _, v in self.parameters), strict=True)]
+        import itertools
+
+        return [dict(zip(keys, vals, strict=True))
+                for vals in itertools.product(*(v for _, v in self.parameters))]
+
+    def labels_or_default(self) -> tuple[str, ...]:
+        if self.labels is not None:
+            return self.labels
+        return tuple(" ".join(f"{k}={_label_value(v)}" for k, v in case.items())
+                     for case in self.case_values())
+
+
+def _label_value(v: Any) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
 @dataclass(frozen=True)
 class Scene:
     """A whole scene. Build one with :func:`load_scene` or :func:`scene_from_dict`."""
@@ -238,6 +293,7 @@ class Scene:
     initial: Initial | None = None
     record: Record | None = None
     modal: Modal | None = None
+    sweep: Sweep | None = None
     source: str | None = None  # path of the TOML file the scene came from, if any
 
     # ---- derived quantities (SI units) ------------------------------------------------------
@@ -425,7 +481,7 @@ def scene_from_dict(data: dict[str, Any], source: str | None = None) -> Scene:
     """Validate a scene given as nested dicts (the parsed TOML) and return a :class:`Scene`."""
     if not isinstance(data, dict):
         raise SceneError("scene: must be a table of sections")
-    top_allowed = ["name", "model", *_SECTIONS]
+    top_allowed = ["name", "model", *_SECTIONS, "sweep"]
     for key in data:
         if key not in top_allowed:
             raise _unknown("", key, top_allowed)
@@ -443,9 +499,109 @@ def scene_from_dict(data: dict[str, Any], source: str | None = None) -> Scene:
         raise _fail("numerics", f'section [numerics] is required for model = "{model}"')
     parsed = {sec: _parse_section(sec, cls, data[sec]) for sec, cls in _SECTIONS.items()
               if sec in data}
-    scene = Scene(name=name, model=model, source=source, **parsed)
+    sweep = _parse_sweep(data["sweep"]) if "sweep" in data else None
+    scene = Scene(name=name, model=model, source=source, sweep=sweep, **parsed)
     _check_consistency(scene)
+    if sweep is not None:
+        sweep_cases(scene)   # every case is validated before any compute
     return scene
+
+
+def _flatten(table: dict, prefix: str = "") -> dict[str, Any]:
+    out = {}
+    for k, v in table.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def _sweep_key_meta(key: str) -> dict:
+    """The field metadata of a sweepable scene key (a scalar key of a section)."""
+    parts = key.split(".")
+    if len(parts) != 2 or parts[0] not in _SECTIONS:
+        raise _fail(f"sweep.{key}", "sweep keys are scene keys section.key, e.g. "
+                    '"surge.amplitude" or "pitch.phase_deg" (or one of mode | labels | '
+                    "batch_size)")
+    sec, name = parts
+    fields = {f.name: f for f in dataclasses.fields(_SECTIONS[sec])}
+    if name not in fields:
+        raise _unknown(f"sweep.{sec}", name, list(fields))
+    meta = fields[name].metadata
+    if meta["kind"] not in ("float", "int", "bool", "str", "center"):
+        raise _fail(f"sweep.{key}", f"is not a scalar key ({meta['kind']}); sweep scalar keys "
+                    "and use one case per list value")
+    return meta
+
+
+def _parse_sweep(raw: Any) -> Sweep:
+    if not isinstance(raw, dict):
+        raise _fail("sweep", f"must be a table [sweep] (got {type(raw).__name__})")
+    flat = _flatten(raw)
+    mode = flat.pop("mode", "grid")
+    if mode not in SWEEP_MODES:
+        raise _fail("sweep.mode", f'must be "grid" or "zip" (got {mode!r})')
+    labels = flat.pop("labels", None)
+    batch_size = flat.pop("batch_size", None)
+    if batch_size is not None and (not isinstance(batch_size, int) or isinstance(batch_size, bool)
+                                   or batch_size < 1):
+        raise _fail("sweep.batch_size", f"must be an integer >= 1 (got {batch_size!r})")
+    if not flat:
+        raise _fail("sweep", "lists no parameter: add e.g. \"pitch.phase_deg\" = [0.0, 90.0]")
+    params = []
+    for key, values in flat.items():
+        meta = _sweep_key_meta(key)
+        if not isinstance(values, list) or not values:
+            raise _fail(f"sweep.{key}", f"must be a non-empty list of values (got {values!r})")
+        for i, v in enumerate(values):
+            _parse_value(f"sweep.{key}[{i}]", v, meta)
+        params.append((key, tuple(values)))
+    if mode == "zip":
+        lengths = {k: len(v) for k, v in params}
+        if len(set(lengths.values())) != 1:
+            raise _fail("sweep", "mode = \"zip\" needs lists of equal length (got "
+                        + ", ".join(f"{k}: {n}" for k, n in lengths.items()) + ")")
+    sweep = Sweep(parameters=tuple(params), mode=mode, batch_size=batch_size)
+    if labels is not None:
+        if (not isinstance(labels, list) or len(labels) != sweep.n_cases
+                or not all(isinstance(x, str) for x in labels)):
+            raise _fail("sweep.labels", f"must be a list of {sweep.n_cases} strings, one per "
+                        f"case (got {labels!r})")
+        sweep = dataclasses.replace(sweep, labels=tuple(labels))
+    return sweep
+
+
+@dataclass(frozen=True)
+class SweepCase:
+    """One case of a sweep: its index, label, the swept values and the resolved scene."""
+
+    index: int
+    label: str
+    values: dict[str, Any]
+    scene: Scene
+
+
+def sweep_cases(scene: Scene) -> list[SweepCase]:
+    """The cases of a scene's [sweep] table (a single case, labelled with the scene name, if it
+    has none). Each case scene is validated; an invalid one raises a :class:`SceneError` that
+    names the case and the field."""
+    if scene.sweep is None:
+        return [SweepCase(0, scene.name, {}, scene)]
+    base = scene_to_dict(dataclasses.replace(scene, sweep=None))
+    cases = []
+    for i, (values, label) in enumerate(zip(scene.sweep.case_values(),
+                                            scene.sweep.labels_or_default(), strict=True)):
+        data = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
+        for key, value in values.items():
+            _set_dotted(data, key, value)
+        try:
+            case = scene_from_dict(data, source=scene.source)
+        except SceneError as exc:
+            raise SceneError(f"sweep case {i} ({label}): {exc}") from None
+        cases.append(SweepCase(i, label, values, case))
+    return cases
 
 
 def _check_motion(scene: Scene, sec: str, m: Surge | Pitch) -> None:
@@ -559,7 +715,22 @@ def _check_numerics(s: Scene) -> None:
 def _set_dotted(data: dict, key: str, value: Any) -> None:
     parts = key.split(".")
     if len(parts) == 1:
-        data[key] = value
+        if value is None:
+            data.pop(key, None)
+        else:
+            data[key] = value
+        return
+    if parts[0] == "sweep":   # sweep.<section>.<key> or sweep.mode | labels | batch_size
+        table = data.setdefault("sweep", {})
+        if not isinstance(table, dict):
+            raise _fail("sweep", "must be a table")
+        sub = ".".join(parts[1:])
+        for k in [k for k in table if isinstance(table[k], dict) and sub.startswith(k + ".")]:
+            table.update({f"{k}.{kk}": vv for kk, vv in _flatten(table.pop(k)).items()})
+        if value is None:
+            table.pop(sub, None)
+        else:
+            table[sub] = value
         return
     if len(parts) != 2 or not all(parts):
         raise SceneError(f"{key}: overrides take the form section.key=value")
@@ -637,6 +808,16 @@ def scene_to_dict(scene: Scene) -> dict[str, Any]:
                 v = [list(p) if isinstance(p, tuple) else p for p in v]
             table[f.name] = v
         out[sec] = table
+    if scene.sweep is not None:
+        sw = scene.sweep
+        table = {"mode": sw.mode}
+        if sw.labels is not None:
+            table["labels"] = list(sw.labels)
+        if sw.batch_size is not None:
+            table["batch_size"] = sw.batch_size
+        table.update({k: [list(x) if isinstance(x, tuple) else x for x in v]
+                      for k, v in sw.parameters})
+        out["sweep"] = table
     return out
 
 
@@ -654,13 +835,17 @@ def _toml_value(v: Any) -> str:
     raise TypeError(type(v))
 
 
+def _toml_key(k: str) -> str:
+    return k if k.replace("_", "").isalnum() else _toml_value(k)
+
+
 def scene_to_toml(scene: Scene) -> str:
     """The resolved scene (defaults filled in) as TOML text that :func:`load_scene` reads back."""
     data = scene_to_dict(scene)
     lines = [f"name = {_toml_value(data.pop('name'))}", f"model = {_toml_value(data.pop('model'))}"]
     for sec, table in data.items():
         lines.append(f"\n[{sec}]")
-        lines.extend(f"{k} = {_toml_value(v)}" for k, v in table.items())
+        lines.extend(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in table.items())
     return "\n".join(lines) + "\n"
 
 
