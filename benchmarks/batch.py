@@ -44,13 +44,17 @@ def cases_for(n: int, dx: float):
 
 
 def _time_chunks(fn, carry, n_chunks):
+    """(seconds for n_chunks chunks after a warm-up one, carry, seconds of the warm-up chunk
+    (compilation included))."""
+    t0 = time.perf_counter()
     carry = fn(*carry)          # warm-up: compile and first chunk
     jax.block_until_ready(carry)
+    warm = time.perf_counter() - t0
     t = time.perf_counter()
     for _ in range(n_chunks):
         carry = fn(*carry)
     jax.block_until_ready(carry)
-    return time.perf_counter() - t, carry
+    return time.perf_counter() - t, carry, warm
 
 
 def measure(n: int, dx: float, duration: float) -> dict:
@@ -68,13 +72,14 @@ def measure(n: int, dx: float, duration: float) -> dict:
     # time, cases that do not fill every device on the first device alone.
     devices = jax.devices()
     width, per_call = batch_layout(sim, len(cases), devices)
-    t_batch = 0.0
+    t_batch = warm_batch = 0.0
     for start, stop, devs in plan_calls(len(cases), devices, width, per_call):
-        t_batch += _time_batch(cases[start:stop], devs, width if len(devs) > 1 else 1,
-                               outputs, n_chunks)
+        t, warm = _time_batch(cases[start:stop], devs, width if len(devs) > 1 else 1,
+                              outputs, n_chunks)
+        t_batch, warm_batch = t_batch + t, warm_batch + warm
 
     # Sequential: each case with the single-run program (jax-md's own rebuild test).
-    t_seq = 0.0
+    t_seq = warm_seq = 0.0
     for case in cases:
         single = make_batch([case])
         params = jax.tree.map(lambda x: x[0], single.params)
@@ -84,15 +89,17 @@ def measure(n: int, dx: float, duration: float) -> dict:
                                     int(nb.max_occupancy * 1.3))
         state, nb = sys.init(params, nb, motion, single.initial_velocity[0])
         fn = jax.jit(lambda s, b, p=params, m=motion: _single_chunk(sim, s, b, p, m, outputs))
-        dt, _ = _time_chunks(fn, (state, nb), n_chunks)
-        t_seq += dt
+        dt, _, warm = _time_chunks(fn, (state, nb), n_chunks)
+        t_seq, warm_seq = t_seq + dt, warm_seq + warm
     ps_batch = len(cases) * particles * steps / t_batch
     ps_seq = len(cases) * particles * steps / t_seq
     return dict(cases=len(cases), devices=len(devices), width=width, dx=dx,
                 particles=particles, steps=steps,
                 simulated_s=steps * sys.dt, batch_wall_s=t_batch, sequential_wall_s=t_seq,
                 batch_particle_steps_per_s=ps_batch, sequential_particle_steps_per_s=ps_seq,
-                ratio=t_seq / t_batch)
+                ratio=t_seq / t_batch, batch_first_chunk_s=warm_batch,
+                sequential_first_chunks_s=warm_seq,
+                ratio_with_compilation=(t_seq + warm_seq) / (t_batch + warm_batch))
 
 
 def _time_batch(cases, devices, width, outputs, n_chunks) -> float:
@@ -107,9 +114,9 @@ def _time_batch(cases, devices, width, outputs, n_chunks) -> float:
     states = jax.jit(batch.init)(nbrs, params, motion, _place(batch.initial_velocity, sharding))
     chunk = jax.jit(lambda s, nb: batch.chunk(s, nb, params, motion, outputs, len(devices),
                                               width)[:2])
-    t, (_, nb_end) = _time_chunks(chunk, (states, nbrs), n_chunks)
+    t, (_, nb_end), warm = _time_chunks(chunk, (states, nbrs), n_chunks)
     assert not bool(jax.numpy.any(nb_end.did_buffer_overflow)), "raise the capacity"
-    return t
+    return t, warm
 
 
 def _single_chunk(sim, state, nbrs, params, motion, outputs):
@@ -142,7 +149,8 @@ def main(argv=None) -> None:
                   f"({r['batch_particle_steps_per_s'] / 1e6:.2f} M p-steps/s), sequential "
                   f"{r['sequential_wall_s']:.1f} s "
                   f"({r['sequential_particle_steps_per_s'] / 1e6:.2f} M p-steps/s): "
-                  f"ratio {r['ratio']:.2f}x", flush=True)
+                  f"ratio {r['ratio']:.2f}x ({r['ratio_with_compilation']:.2f}x counting "
+                  "the first chunk of each, compilation included)", flush=True)
     if args.json:
         print(json.dumps(rows, indent=1))
 

@@ -2,7 +2,8 @@
 
     python benchmarks/coupled_study.py [--dx 0.03] [--duration 40] [--out runs/coupled]
 
-Runs configs/cuiliu_coupled.toml as one SPH sweep per rotation centre (the bottom centre, the
+Runs configs/cuiliu_coupled.toml (its five cases plus pure pitch at 90 and 180 deg, for the
+superposition) as one SPH sweep per rotation centre (the bottom centre, the
 default, and the still-surface centre; the paper does not say which it used) and in linear
 theory, then writes
 
@@ -36,8 +37,18 @@ PURE_PITCH = {"coupled, 0 deg": "pure pitch", "coupled, 90 deg": "pure pitch, 90
               "coupled, 180 deg": "pure pitch, 180 deg"}
 
 
+# The paper's five cases, plus pure pitch at 90 and 180 deg for the superposition.
+WITH_SUPERPOSITION = {
+    "sweep.labels": PANELS + ["pure pitch, 90 deg", "pure pitch, 180 deg"],
+    "sweep.surge.amplitude": [0.005, 0.0, 0.005, 0.005, 0.005, 0.0, 0.0],
+    "sweep.pitch.amplitude_deg": [0.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0],
+    "sweep.pitch.phase_deg": [0.0, 0.0, 0.0, 90.0, 180.0, 90.0, 180.0],
+}
+
+
 def _sweep(out: Path, overrides: list[str]):
     scene = jaxslosh.load_scene(ROOT / "configs/cuiliu_coupled.toml", overrides)
+    scene = scene.replace(**WITH_SUPERPOSITION)
     return load_if_complete(out, scene) or jaxslosh.sweep(scene, out=out)
 
 
@@ -99,6 +110,9 @@ def main(argv=None) -> None:
     png = ROOT / "docs/img/coupled_study.png"
     png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(png, dpi=80)
+    from PIL import Image  # a 64-colour palette keeps the committed PNG small
+
+    Image.open(png).convert("RGB").quantize(64).save(png, optimize=True)
     print(f"\nwrote {png} and docs/coupled_study.csv")
 
 

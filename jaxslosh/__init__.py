@@ -6,8 +6,9 @@ Importing jaxslosh enables 64-bit types in JAX (``jax_enable_x64``) so that scen
 It also splits the CPU into one JAX device per core (``XLA_FLAGS=
 --xla_force_host_platform_device_count=<cores>``, unless XLA_FLAGS already sets it or
 ``JAXSLOSH_HOST_DEVICES`` gives another count), so that a sweep runs one case per core in
-parallel (measured: 1.14x the throughput of sequential runs on 2 cores, where one run keeps
-1.4 cores busy). Single runs use the first device and are unaffected (2.04 vs 2.08 ms/step).
+parallel (measured with benchmarks/batch.py: 1.10x the throughput of sequential runs for 5
+cases and 1.22x for 16 on 2 cores, where one run keeps 1.4 cores busy). Single runs use the
+first device and are unaffected (2.04 vs 2.08 ms/step).
 This must happen before JAX starts its backend: import jaxslosh before using jax.
 
     >>> import jaxslosh

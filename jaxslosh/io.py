@@ -280,6 +280,8 @@ class SweepWriter(_H5Writer):
         for key, rows in series.items():
             rows = np.asarray(rows, float)[order]
             ds = self.file[key]
+            if ds.size == 0:          # no probes or no sensors: nothing to write
+                continue
             ds[idx, row:row + rows.shape[1]] = rows
         self.file.flush()
 

@@ -39,7 +39,7 @@ def test_grid_and_zip_case_lists():
     assert [c.scene.numerics.alpha for c in cases] == [0.01, 0.02, 0.05] * 2
     assert cases[4].label == "surge.amplitude=0.02 numerics.alpha=0.02"
     zipped = coupled()
-    assert [c.scene.pitch.phase_deg for c in sweep_cases(zipped)] == [0, 0, 0, 90, 180, 90, 180]
+    assert [c.scene.pitch.phase_deg for c in sweep_cases(zipped)] == [0, 0, 0, 90, 180]
     assert sweep_cases(zipped)[4].label == "coupled, 180 deg"
 
 
@@ -87,8 +87,8 @@ def coupled_sweep(tmp_path_factory):
 
 def test_batch_equals_its_cases_run_one_at_a_time(coupled_sweep, tmp_path):
     res, _ = coupled_sweep
-    assert res.elevation.shape == (7, 16, 1) and res.pressure.shape == (7, 16, 2)
-    assert list(res.cases["status"]) == ["completed"] * 7
+    assert res.elevation.shape == (5, 16, 1) and res.pressure.shape == (5, 16, 2)
+    assert list(res.cases["status"]) == ["completed"] * 5
     cases = sweep_cases(coupled())
     for k in (0, 1, 4):     # pure surge, pure pitch (no surge at all), coupled 180 deg
         one = jaxslosh.run(cases[k].scene, out=tmp_path / str(k), progress=False, plot=False)
@@ -98,17 +98,17 @@ def test_batch_equals_its_cases_run_one_at_a_time(coupled_sweep, tmp_path):
             np.testing.assert_allclose(res.health[name][k], one.health[name], rtol=1e-9)
         np.testing.assert_allclose(res.snapshot(-1, k)["position"], one.snapshot(-1)["position"],
                                    atol=1e-12)
-    # The cases differ: a batch that ran one case seven times would pass the above for k=0.
-    assert np.ptp(np.max(res.elevation[:5, :, 0], axis=1)) > 1e-3
+    # The cases differ: a batch that ran one case five times would pass the above for k=0.
+    assert np.ptp(np.max(res.elevation[:, :, 0], axis=1)) > 1e-3
 
 
 def test_sweep_file_layout_and_loaders(coupled_sweep):
     res, out = coupled_sweep
     with h5py.File(out / "results.h5") as f:
-        assert f["probes/elevation"].shape == (7, 16, 1)
-        assert f["sensors/pressure"].shape == (7, 16, 2)
-        assert f["health/max_density_error"].shape == (7, 16)
-        assert list(f["cases/pitch.phase_deg"][()]) == [0, 0, 0, 90, 180, 90, 180]
+        assert f["probes/elevation"].shape == (5, 16, 1)
+        assert f["sensors/pressure"].shape == (5, 16, 2)
+        assert f["health/max_density_error"].shape == (5, 16)
+        assert list(f["cases/pitch.phase_deg"][()]) == [0, 0, 0, 90, 180]
         assert f["cases/label"][4].decode() == "coupled, 180 deg"
         assert f.attrs["status"] == "completed"
     assert (out / "sweep.png").stat().st_size > 10_000
@@ -116,6 +116,12 @@ def test_sweep_file_layout_and_loaders(coupled_sweep):
     ds = res.to_xarray()
     assert isinstance(ds, xr.Dataset) and ds["elevation"].dims == ("case", "time", "probe")
     assert float(ds["pitch.phase_deg"][4]) == 180.0
+
+
+def test_sweep_without_sensors(tmp_path):
+    scene = coupled(**{"run.duration": 0.04, "sensors.positions": []})
+    res = jaxslosh.sweep(scene, out=tmp_path, progress=False, plot=False)
+    assert res.pressure.shape == (5, 3, 0) and np.all(np.isfinite(res.elevation))
 
 
 def test_groups_of_different_resolution_equal_single_runs(tmp_path):
@@ -215,7 +221,7 @@ def test_two_process_sweep_equals_one_process(tmp_path):
     alone = jaxslosh.sweep(scene, out=tmp_path / "one", progress=False, plot=False,
                            devices=jax.devices()[:1])
     both = jaxslosh.load_results(tmp_path / "mp")
-    assert list(both.cases["status"]) == ["completed"] * 7
+    assert list(both.cases["status"]) == ["completed"] * 5
     np.testing.assert_allclose(both.elevation, alone.elevation, rtol=0, atol=1e-12)
 
 
@@ -224,15 +230,15 @@ def test_cli_sweep_and_check(tmp_path):
     script = Path(sys.executable).parent / "jaxslosh"
     cmd = [str(script)] if script.is_file() else [sys.executable, "-m", "jaxslosh"]
     sets = ["--set", "numerics.dx=0.08", "--set", "run.duration=0.1",
-            "--set", "sweep.pitch.phase_deg=[0, 0, 0, 90, 180, 90, 270]"]
+            "--set", "sweep.pitch.phase_deg=[0, 0, 0, 90, 270]"]
     proc = subprocess.run([*cmd, "check", str(COUPLED), *sets], capture_output=True,
                           text=True, timeout=300)
-    assert proc.returncode == 0 and "7 cases (zip) in 1 compiled group" in proc.stdout
+    assert proc.returncode == 0 and "5 cases (zip) in 1 compiled group" in proc.stdout
     proc = subprocess.run([*cmd, "sweep", str(COUPLED), *sets, "--out", str(tmp_path),
                            "--quiet", "--no-plot"], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     res = jaxslosh.load_results(tmp_path)
-    assert list(res.cases["pitch.phase_deg"]) == [0, 0, 0, 90, 180, 90, 270]
+    assert list(res.cases["pitch.phase_deg"]) == [0, 0, 0, 90, 270]
     bad = subprocess.run([*cmd, "sweep", str(ROOT / "configs/faltinsen_T1.3.toml")],
                          capture_output=True, text=True, timeout=300)
     assert bad.returncode == 2 and "no [sweep] table" in bad.stderr
