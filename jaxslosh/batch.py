@@ -5,11 +5,11 @@ A scene's ``[sweep]`` table (:class:`jaxslosh.scene.Sweep`) lists values of scal
 
 **Groups.** Cases that differ only in *traced* values share one compiled program and run as
 one batch: the motion (surge and pitch amplitude, frequency, phase), the artificial viscosity
-(``numerics.alpha``, ``numerics.beta``) and the sound speed when it leaves the time step
-unchanged. Any other difference (``numerics.dx``, ``fluid.depth``, the tank, the probes, the
-rotation centre, ...) changes the particle layout or the traced program: such cases are split
-into groups, each batched, run one after another (the split is printed and stored as
-``cases/group``).
+(``numerics.alpha``, ``numerics.beta``) and the sound speed when ``numerics.dt`` is fixed
+(otherwise it changes the time step, which is part of the program). Any other difference
+(``numerics.dx``, ``fluid.depth``, the tank, the probes, the rotation centre, ...) changes the
+particle layout or the traced program: such cases are split into groups, each batched, run one
+after another (the split is printed and stored as ``cases/group``).
 
 **Neighbour lists.** A batch holds one list per case with a single capacity (the most crowded
 case's), rebuilt for all cases at once when any particle of any case has moved more than

@@ -20,7 +20,7 @@ Layout (SI units; T output times, P probes, S sensors, Nf fluid and Nw wall part
                                (SPH only: the modal models write no health group)
     snapshots/<k>/    position (Nf, 2) m, velocity (Nf, 2) m/s, density (Nf,) kg/m^3,
                       pressure (Nf,) Pa; attrs time (s), step
-    snapshots/vertices (Nf, 1) particle indices (the Polyvertex topology of results.xdmf)
+    xdmf/vertices     (Nf, 1) particle indices (the Polyvertex topology of results.xdmf)
 
 results.xdmf beside it references the snapshots for ParaView (:mod:`jaxslosh.xdmf`).
 """
@@ -111,9 +111,9 @@ class ResultsWriter(_H5Writer):
         g.attrs["step"] = int(step)
         for k, v in fields.items():
             g.create_dataset(k, data=np.asarray(v))
-        if "vertices" not in self.file["snapshots"] and "position" in fields:
+        if "xdmf/vertices" not in self.file and "position" in fields:
             n = np.asarray(fields["position"]).shape[0]
-            self.file.create_dataset("snapshots/vertices",
+            self.file.create_dataset("xdmf/vertices",
                                      data=np.arange(n, dtype=np.int32).reshape(n, 1))
         self.n_snapshots += 1
         self.file.flush()
@@ -150,7 +150,7 @@ class Results:
     def snapshot(self, k: int) -> dict[str, np.ndarray]:
         """Snapshot ``k`` (negative counts from the end) as a dict of arrays plus ``time``."""
         with h5py.File(self.path, "r", locking=False) as f:
-            names = sorted(n for n in f["snapshots"] if n != "vertices")
+            names = sorted(f["snapshots"])
             g = f["snapshots"][names[k]]
             out = {name: g[name][()] for name in g}
             out["time"] = float(g.attrs["time"])
@@ -186,7 +186,7 @@ def load_results(path: str | Path) -> Results | SweepResults:
             return _load_sweep(path, f)
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
         health = {k: f["health"][k][()] for k in f["health"]} if "health" in f else {}
-        snaps = sorted(k for k in f["snapshots"] if k != "vertices")
+        snaps = sorted(f["snapshots"])
         snap_t = np.array([f["snapshots"][s].attrs["time"] for s in snaps])
         return Results(
             path=path, attrs=attrs,

@@ -7,7 +7,7 @@ collection with one grid per snapshot, each a Polyvertex cloud of the fluid part
     Attribute velocity    snapshots/<k>/velocity  (Nf, 2) m/s, tank frame   (Vector, node)
     Attribute density     snapshots/<k>/density   (Nf,)   kg/m^3            (Scalar, node)
     Attribute pressure    snapshots/<k>/pressure  (Nf,)   Pa                (Scalar, node)
-    Topology  Polyvertex  snapshots/vertices      (Nf, 1) particle indices
+    Topology  Polyvertex  xdmf/vertices           (Nf, 1) particle indices
 
 and its ``Time`` (s). A run rewrites it after every snapshot, atomically (a temporary file
 renamed over the old one), so a running or crashed run's XDMF opens in ParaView
@@ -43,8 +43,8 @@ def xdmf_tree(f: h5py.File, h5name: str) -> ET.ElementTree:
     series = ET.SubElement(domain, "Grid", Name="fluid", GridType="Collection",
                            CollectionType="Temporal")
     snaps = f["snapshots"]
-    vertices = snaps.get("vertices")
-    for name in sorted(k for k in snaps if k != "vertices"):
+    vertices = f.get("xdmf/vertices")
+    for name in sorted(snaps):
         g = snaps[name]
         if "position" not in g or vertices is None:
             continue
