@@ -45,10 +45,16 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm.auto import tqdm
 
-from jaxslosh.driver import Simulation, _health_failure, make_simulation
+from jaxslosh.driver import (
+    Simulation,
+    _grown,
+    _health_failure,
+    make_simulation,
+    snapshot_every,
+)
 from jaxslosh.forces import pressure_from_density
 from jaxslosh.integrate import make_params
-from jaxslosh.io import SweepWriter, load_results
+from jaxslosh.io import HEALTH_SERIES, SweepWriter, load_results
 from jaxslosh.motion import make_motion
 from jaxslosh.particles import initial_fluid
 from jaxslosh.scene import Scene, SceneError, SweepCase, scene_to_dict, sweep_cases
@@ -65,7 +71,6 @@ TRACED_KEYS = {
     "pitch": ("amplitude_deg", "period", "frequency", "frequency_ratio", "phase_deg"),
     "numerics": ("alpha", "beta", "mach", "sound_speed"),
 }
-HEALTH = ("max_density_error", "max_speed", "particles_outside", "rebuilds")
 
 
 class SweepError(RuntimeError):
@@ -194,13 +199,14 @@ class BatchRun:
         return states, nbrs, meas
 
 
-def make_batch(cases: list[SweepCase]) -> BatchRun:
-    """The batch of one group's cases (all must share a signature, see :func:`group_cases`)."""
+def make_batch(cases: list[SweepCase], simulation: Simulation | None = None) -> BatchRun:
+    """The batch of one group's cases (all must share a signature, see :func:`group_cases`).
+    ``simulation`` is the group's :class:`Simulation` if already built (the cases share it)."""
     if len({_signature(c) for c in cases}) != 1:
         raise ValueError("make_batch: cases differ in more than traced values; group them "
                          "with group_cases first")
     first = cases[0].scene
-    sim = make_simulation(first)
+    sim = make_simulation(first) if simulation is None else simulation
     dtype = sim.system.dtype
     params = _stack([make_params(c.scene, dtype) for c in cases])
     params = dataclasses.replace(params, balsara=first.numerics.balsara)
@@ -395,14 +401,14 @@ def _run_modal_cases(cases: list[SweepCase], writer: SweepWriter, progress: bool
 def _run_group(group: list[SweepCase], g: int, writer: SweepWriter, progress: bool,
                batch_size: int | None, devices, neighbor_capacity, width) -> list:
     devices = list(jax.devices()) if devices is None else list(devices)
-    width, per_call = batch_layout(make_simulation(group[0].scene), len(group), devices, width,
-                                   batch_size)
+    sim = make_simulation(group[0].scene)     # shared by every call of the group
+    width, per_call = batch_layout(sim, len(group), devices, width, batch_size)
     if progress:
         print(f"group {g}: {len(group)} cases on {len(devices)} device(s), {width} per device "
               f"at a time, {min(per_call, len(group))} per jitted call")
     failures = []
     for start, stop, devs in plan_calls(len(group), devices, width, per_call):
-        failures += _run_batch(group[start:stop], g, writer, progress, devs,
+        failures += _run_batch(group[start:stop], sim, g, writer, progress, devs,
                                width if len(devs) > 1 else 1, neighbor_capacity)
     return failures
 
@@ -425,11 +431,11 @@ def plan_calls(n_cases: int, devices, width: int, per_call: int) -> list[tuple[i
     return calls
 
 
-def _run_batch(cases: list[SweepCase], g: int, writer: SweepWriter, progress: bool, devices,
-               width: int, neighbor_capacity) -> list:
+def _run_batch(cases: list[SweepCase], sim: Simulation, g: int, writer: SweepWriter,
+               progress: bool, devices, width: int, neighbor_capacity) -> list:
     n_real = len(cases)
     padded = _pad(cases, len(devices) * width)
-    batch = make_batch(padded)
+    batch = make_batch(padded, sim)
     sharding = _sharding(devices)
     sim, sys = batch.simulation, batch.simulation.system
     scene = cases[0].scene
@@ -451,15 +457,14 @@ def _run_batch(cases: list[SweepCase], g: int, writer: SweepWriter, progress: bo
     nbrs = allocate(start_pos, neighbor_capacity, exact=neighbor_capacity is not None)
     reallocations = 0
     while np.any(_fetch(nbrs.did_buffer_overflow)):
-        nbrs = allocate(start_pos, int(math.ceil(nbrs.max_occupancy * 1.5)))
+        nbrs = allocate(start_pos, _grown(nbrs))
         reallocations += 1
     states = jax.jit(batch.init)(nbrs, *inputs, _place(batch.initial_velocity, sharding))
     elev, pres, health = _fetch(jax.jit(batch.measure)(states, *inputs))
-    _write(writer, index, 0, elev[None], pres[None], {k: health[k][None] for k in HEALTH},
+    _write(writer, index, 0, elev[None], pres[None], {k: health[k][None] for k in HEALTH_SERIES},
            active)
     _snapshot(writer, index, sys, states, batch, 0, n_real)
-    snap_every = (int(round(scene.run.snapshot_interval / scene.run.output_interval))
-                  if scene.run.snapshot_interval else n_outputs)
+    snap_every = snapshot_every(scene, n_outputs)
     done = 0
     failures = []
     label = f"{scene.name} [{index[0]}..{index[-1]}]"
@@ -471,8 +476,7 @@ def _run_batch(cases: list[SweepCase], g: int, writer: SweepWriter, progress: bo
         n = min(per_chunk, n_outputs - done)
         new_states, new_nbrs, meas = chunk_fn(states, nbrs, *inputs, n)
         if np.any(_fetch(new_nbrs.did_buffer_overflow)):
-            grown = int(math.ceil(nbrs.max_occupancy * 1.5))
-            nbrs = allocate(jax.vmap(sys.all_positions)(states.position), grown)
+            nbrs = allocate(jax.vmap(sys.all_positions)(states.position), _grown(nbrs))
             reallocations += 1
             t_chunk = done * sys.steps_per_output * sys.dt
             bar.write(f"neighbour list overflow at t = {t_chunk:.3f} s: reallocated the "
@@ -486,7 +490,7 @@ def _run_batch(cases: list[SweepCase], g: int, writer: SweepWriter, progress: bo
             if failure is not None:
                 keep = failure[0] + 1
                 _write(writer, [index[k]], done + 1, elev[:keep, k:k + 1], pres[:keep, k:k + 1],
-                       {key: health[key][:keep, k:k + 1] for key in HEALTH}, [True])
+                       {key: health[key][:keep, k:k + 1] for key in HEALTH_SERIES}, [True])
                 writer.set_case_status(index[k], f"failed: {failure[1]}")
                 failures.append((index[k], cases[k].label, failure[1]))
                 bar.write(f"case {index[k]} ({cases[k].label}) failed: {failure[1]}")
@@ -494,7 +498,7 @@ def _run_batch(cases: list[SweepCase], g: int, writer: SweepWriter, progress: bo
         if not active.any():
             states, nbrs = new_states, new_nbrs
             break
-        _write(writer, index, done + 1, elev, pres, {k: health[k] for k in HEALTH}, active)
+        _write(writer, index, done + 1, elev, pres, {k: health[k] for k in HEALTH_SERIES}, active)
         src = int(np.flatnonzero(active)[0])
         for k in np.flatnonzero(~active):   # keep dead slots healthy (output discarded)
             new_states = _copy_case(new_states, int(k), src)

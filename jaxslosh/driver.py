@@ -27,7 +27,7 @@ from tqdm.auto import tqdm
 
 from jaxslosh.forces import SPHParams, pressure_from_density
 from jaxslosh.integrate import SPHState, SPHSystem, make_system
-from jaxslosh.io import ResultsWriter, load_results
+from jaxslosh.io import HEALTH_SERIES, ResultsWriter, load_results
 from jaxslosh.probes import make_probes, probe_elevation, sensor_readings
 from jaxslosh.scene import Scene, scene_to_toml
 
@@ -107,11 +107,16 @@ class Simulation:
         return state, nbrs, meas
 
 
+def snapshot_every(scene: Scene, n_outputs: int) -> int:
+    """Output intervals between particle snapshots (``n_outputs``: start and end only)."""
+    run = scene.run
+    return (int(round(run.snapshot_interval / run.output_interval)) if run.snapshot_interval
+            else n_outputs)
+
+
 def _chunk_outputs(scene: Scene, n_outputs: int) -> int:
     run = scene.run
-    snap_every = (int(round(run.snapshot_interval / run.output_interval))
-                  if run.snapshot_interval else n_outputs)
-    base = math.gcd(n_outputs, snap_every)
+    base = math.gcd(n_outputs, snapshot_every(scene, n_outputs))
     limit = max(1, int(MAX_CHUNK_SECONDS / run.output_interval + 1e-9))
     best = 1
     for c in range(1, base + 1):
@@ -213,11 +218,9 @@ def _run_sph(scene: Scene, out, progress: bool, plot: bool, neighbor_capacity, c
         elev, pres, health = jax.device_get(measure_fn(state, params))
         writer.append([0.0], {"probes/elevation": elev[None], "sensors/pressure": pres[None],
                               **{f"health/{k}": np.asarray(health[k])[None]
-                                 for k in ("max_density_error", "max_speed",
-                                           "particles_outside", "rebuilds")}})
+                                 for k in HEALTH_SERIES}})
         _write_snapshot(writer, sys, state, params)
-        snap_every = (int(round(scene.run.snapshot_interval / scene.run.output_interval))
-                      if scene.run.snapshot_interval else sim.n_outputs)
+        snap_every = snapshot_every(scene, sim.n_outputs)
         done = 0
         bar = tqdm(total=scene.run.duration, disable=not progress, unit="s",
                    bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s simulated "
@@ -238,8 +241,7 @@ def _run_sph(scene: Scene, out, progress: bool, plot: bool, neighbor_capacity, c
             keep = n if failure is None else failure[0] + 1   # up to the first bad sample
             writer.append(times[:keep], {
                 "probes/elevation": elev[:keep], "sensors/pressure": pres[:keep],
-                **{f"health/{k}": health[k][:keep] for k in
-                   ("max_density_error", "max_speed", "particles_outside", "rebuilds")}})
+                **{f"health/{k}": health[k][:keep] for k in HEALTH_SERIES}})
             if failure:
                 raise SimulationError(failure[1])
             state, nbrs = new_state, new_nbrs

@@ -34,13 +34,11 @@ from typing import Any
 import h5py
 import numpy as np
 
-__all__ = ["ResultsWriter", "Results", "SweepWriter", "SweepResults", "load_results"]
+__all__ = ["ResultsWriter", "Results", "SweepWriter", "SweepResults", "load_results",
+           "load_if_complete", "HEALTH_SERIES"]
 
-_SERIES = {
-    "probes": ("elevation",),
-    "sensors": ("pressure",),
-    "health": ("max_density_error", "max_speed", "particles_outside", "rebuilds"),
-}
+# The health series every SPH run (and every case of a sweep) writes, one value per output.
+HEALTH_SERIES = ("max_density_error", "max_speed", "particles_outside", "rebuilds")
 
 
 class _H5Writer:
@@ -84,7 +82,7 @@ class ResultsWriter(_H5Writer):
         f.create_dataset("probes/elevation", shape=(0, p), maxshape=(None, p), dtype="f8")
         f.create_dataset("sensors/pressure", shape=(0, s), maxshape=(None, s), dtype="f8")
         if "health" in groups:
-            for name in _SERIES["health"]:
+            for name in HEALTH_SERIES:
                 f.create_dataset(f"health/{name}", shape=(0,), maxshape=(None,), dtype="f8")
         f.create_group("snapshots")
         f.flush()
@@ -248,7 +246,7 @@ class SweepWriter(_H5Writer):
         f.create_dataset("sensors/pressure", shape=(n, t, s), chunks=(1, min(t, 4096), s) if s
                          else None, **nan)
         if health:
-            for name in _SERIES["health"]:
+            for name in HEALTH_SERIES:
                 f.create_dataset(f"health/{name}", shape=(n, t), chunks=(1, min(t, 4096)), **nan)
         text = h5py.string_dtype()
         c = f.create_group("cases")
