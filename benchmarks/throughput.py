@@ -1,52 +1,72 @@
-"""Throughput of the SPH step on the Faltinsen scene (configs/faltinsen_T1.3.toml).
+"""Throughput of the SPH step on the Faltinsen scene (configs/faltinsen_T1.3.toml), jaxslosh and
+a hand-written numba step (benchmarks/reference_numba.py) side by side, in one invocation.
 
-For each resolution: compile once, then time a window of sloshing motion (default t = 0-2 s,
-the first two forcing periods, neighbour rebuilds included) and print one JSON line:
+For each resolution: compile, run ``--warmup`` simulated seconds untimed (the tank starts from
+rest; by t = 1 s the free surface sloshes and particles move), then time ``--duration`` seconds
+of that moving flow with jaxslosh (neighbour rebuilds included), then the same steps from the
+same state with numba (its cell list rebuilt at every step). One JSON line per code:
 
-    particles, fluid, steps, rebuilds, ms_per_step, particle_steps_per_s,
-    pair_interactions_per_s (fluid pairs within the kernel support 3h, each counted once per
-    fluid row), wall_s_per_sim_s, compile_s, device
+    code, dx, particles, fluid, wall, steps, rebuilds, neighbor_slots, ms_per_step,
+    particle_steps_per_s, pair_interactions_per_s (fluid rows' pairs within 3h, from jaxslosh's
+    list at the end of the window), wall_s_per_sim_s, est_wall_10s_s / est_wall_50s_s (steps
+    of 10 s / 50 s of this scene at this rate), compile_s, peak_rss_mb, device
 
-    python benchmarks/throughput.py                 # dx = 0.02 and 0.01
-    python benchmarks/throughput.py --dx 0.04 --duration 1.0
+and a ``ratio`` line (numba ms per step / jaxslosh ms per step). The numba step's rates are
+checked against jaxslosh's at the timed state (``rate_check``: largest relative differences).
+
+    python benchmarks/throughput.py                          # dx = 0.02 and 0.01
+    python benchmarks/throughput.py --dx 0.04 --duration 0.5 --no-numba
+    python benchmarks/throughput.py --json docs/throughput.json
+
+Numba runs with OMP_WAIT_POLICY=PASSIVE unless set: with OpenMP's default spinning threads a
+second busy process on a 2-core machine slowed numba's step 20-fold (measured).
 """
 
 from __future__ import annotations
 
-import argparse
-import json
-import platform
-import time
-from pathlib import Path
+import os
 
-import jax
-import jax.numpy as jnp
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-import jaxslosh
-from jaxslosh.driver import make_simulation
+import argparse  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import resource  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+
+import jaxslosh  # noqa: E402  (before jax: sets XLA flags)
+from jaxslosh.driver import _grown, make_simulation  # noqa: E402
 
 CONFIG = Path(__file__).parents[1] / "configs" / "faltinsen_T1.3.toml"
 
 
-def measure(dx: float, duration: float, dtype: str) -> dict:
-    scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": dx, "numerics.dtype": dtype,
-                                         "run.duration": duration, "run.snapshot_interval": 0.0})
-    sim = make_simulation(scene)
+def _machine() -> str:
+    name = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            name = next(ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return f"{name}, {os.cpu_count()} cores"
+
+
+def _peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _advance(sim, chunk, state, nbrs, params, n_outputs):
+    """Run n_outputs output intervals with overflow recovery; (state, nbrs, steps, rebuilds)."""
     system = sim.system
-    params = system.params
-    state, nbrs = system.init(params)
-    chunk = jax.jit(sim.chunk)
-    t0 = time.perf_counter()
-    jax.block_until_ready(chunk.lower(state, nbrs, params).compile())
-    compile_s = time.perf_counter() - t0
-    steps = rebuilds = pairs = 0
-    t0 = time.perf_counter()
-    done = 0
-    while done < sim.n_outputs:
+    done = steps = rebuilds = 0
+    while done < n_outputs:
         new_state, new_nbrs, meas = chunk(state, nbrs, params)
         if bool(new_nbrs.did_buffer_overflow):
-            nbrs = system.neighbors.allocate(system.all_positions(state.position),
-                                             int(nbrs.max_occupancy * 1.5))
+            nbrs = system.neighbors.allocate(system.all_positions(state.position), _grown(nbrs))
             continue
         jax.block_until_ready(new_state)
         state, nbrs = new_state, new_nbrs
@@ -54,6 +74,27 @@ def measure(dx: float, duration: float, dtype: str) -> dict:
         done += n
         steps += n * system.steps_per_output
         rebuilds += int(jnp.sum(meas[2]["rebuilds"]))
+    return state, nbrs, steps, rebuilds
+
+
+def measure(dx: float, warmup: float, duration: float, dtype: str, numba: bool) -> list[dict]:
+    scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": dx, "numerics.dtype": dtype,
+                                         "run.duration": warmup + duration,
+                                         "run.snapshot_interval": 0.0})
+    sim = make_simulation(scene)
+    system = sim.system
+    params = system.params
+    state, nbrs = system.init(params)
+    chunk = jax.jit(sim.chunk)
+    t0 = time.perf_counter()
+    jax.block_until_ready(chunk.lower(state, nbrs, params).compile())
+    compile_s = time.perf_counter() - t0   # from scratch, or from the persistent cache
+    per_second = round(1.0 / scene.run.output_interval)
+    state, nbrs, _, _ = _advance(sim, chunk, state, nbrs, params, round(warmup * per_second))
+    start_state = state
+    t0 = time.perf_counter()
+    state, nbrs, steps, rebuilds = _advance(sim, chunk, state, nbrs, params,
+                                            round(duration * per_second))
     wall = time.perf_counter() - t0
     # Interacting pairs (r < 3h) of the fluid rows at the end of the window.
     nf = system.n_fluid
@@ -61,28 +102,56 @@ def measure(dx: float, duration: float, dtype: str) -> dict:
     idx = nbrs.idx[:nf]
     valid = idx < pos.shape[0]
     dr = pos[:nf, None, :] - pos[jnp.where(valid, idx, 0)]
-    within = valid & (jnp.sum(dr * dr, -1) < (3 * scene.smoothing_length) ** 2)
-    pairs = int(jnp.sum(within))
+    pairs = int(jnp.sum(valid & (jnp.sum(dr * dr, -1) < (3 * scene.smoothing_length) ** 2)))
     n = system.n_fluid + system.n_wall
-    return dict(dx=dx, dtype=dtype, particles=n, fluid=system.n_fluid, wall=system.n_wall,
-                steps=steps, rebuilds=rebuilds, neighbor_slots=int(nbrs.max_occupancy),
-                ms_per_step=1e3 * wall / steps,
-                particle_steps_per_s=n * steps / wall,
-                fluid_particle_steps_per_s=system.n_fluid * steps / wall,
-                pair_interactions_per_s=pairs * steps / wall,
-                wall_s_per_sim_s=wall / duration, compile_s=compile_s,
-                device=f"{jax.devices()[0].device_kind} "
-                       f"({platform.processor() or platform.machine()})")
+    steps_10 = 10.0 / system.dt
+    common = dict(dx=dx, dtype=dtype, particles=n, fluid=system.n_fluid, wall=system.n_wall,
+                  steps=steps, device=f"{jax.devices()[0].platform}: {_machine()}")
+
+    def row(code, wall_s, extra):
+        ms = 1e3 * wall_s / steps
+        return dict(code=code, **common, ms_per_step=ms, particle_steps_per_s=n * steps / wall_s,
+                    pair_interactions_per_s=pairs * steps / wall_s,
+                    wall_s_per_sim_s=wall_s / duration, est_wall_10s_s=steps_10 * ms / 1e3,
+                    est_wall_50s_s=5 * steps_10 * ms / 1e3, **extra)
+
+    rows = [row("jaxslosh", wall, dict(rebuilds=rebuilds, neighbor_slots=int(nbrs.max_occupancy),
+                                       compile_s=compile_s, peak_rss_mb=_peak_rss_mb()))]
+    if numba:
+        sys.path.insert(0, str(Path(__file__).parent))
+        import reference_numba
+
+        ref = reference_numba.NumbaSPH(system)
+        s = jax.device_get(start_state)
+        t0 = time.perf_counter()
+        ref.run(s.position, s.velocity, s.density, s.acceleration, 2, int(s.step))  # compile
+        numba_compile = time.perf_counter() - t0
+        _, numba_wall = ref.run(s.position, s.velocity, s.density, s.acceleration, steps,
+                                int(s.step))
+        rows.append(row("numba", numba_wall, dict(
+            rebuilds=steps, compile_s=numba_compile, peak_rss_mb=_peak_rss_mb(),
+            rate_check=reference_numba.check_rates(system, state))))
+        rows.append(dict(code="ratio", dx=dx,
+                         numba_over_jaxslosh=rows[1]["ms_per_step"] / rows[0]["ms_per_step"]))
+    return rows
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--dx", type=float, nargs="+", default=[0.02, 0.01])
-    p.add_argument("--duration", type=float, default=2.0, help="simulated seconds timed")
+    p.add_argument("--warmup", type=float, default=1.0, help="simulated seconds, untimed")
+    p.add_argument("--duration", type=float, default=1.0, help="simulated seconds timed")
     p.add_argument("--dtype", default="float32", choices=["float32", "float64"])
+    p.add_argument("--no-numba", action="store_true", help="jaxslosh only")
+    p.add_argument("--json", help="also write all rows to this JSON file")
     args = p.parse_args()
+    rows = []
     for dx in args.dx:
-        print(json.dumps(measure(dx, args.duration, args.dtype)), flush=True)
+        for r in measure(dx, args.warmup, args.duration, args.dtype, not args.no_numba):
+            print(json.dumps(r), flush=True)
+            rows.append(r)
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1) + "\n")
 
 
 if __name__ == "__main__":

@@ -11,6 +11,9 @@ cases and 1.22x for 16 on 2 cores, where one run keeps 1.4 cores busy). Single r
 first device and are unaffected (2.04 vs 2.08 ms/step).
 This must happen before JAX starts its backend: import jaxslosh before using jax.
 
+Compiled programs are kept in a persistent cache (``JAXSLOSH_CACHE_DIR``, default
+``~/.cache/jaxslosh/xla``; empty disables it), so a scene compiles once, not once per process.
+
     >>> import jaxslosh
     >>> scene = jaxslosh.load_scene("configs/faltinsen_T1.3.toml", {"numerics.dx": 0.04})
     >>> results = jaxslosh.run(scene, out="runs/quick")
@@ -24,11 +27,41 @@ if "xla_force_host_platform_device_count" not in _flags:
     _count = _os.environ.get("JAXSLOSH_HOST_DEVICES") or str(_os.cpu_count() or 1)
     _os.environ["XLA_FLAGS"] = f"{_flags} --xla_force_host_platform_device_count={_count}".strip()
 
+_cache = _os.environ.get("JAXSLOSH_CACHE_DIR")
+if _cache is None or _cache:
+    # XLA reads its C++ log level when jaxlib loads, so this precedes "import jax" (see below).
+    _os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
+
 import importlib as _importlib  # noqa: E402
 
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
+
+# Persistent compilation cache: a scene compiled once (any process) starts at once the next time
+# (measured: a 1 s run at dx = 0.04 took 8.2 s, then 2.6 s). JAXSLOSH_CACHE_DIR sets the folder
+# (default ~/.cache/jaxslosh/xla, or under XDG_CACHE_HOME); set it empty to disable.
+# Entries go to a subfolder per CPU model and feature set, so a shared home folder never serves
+# code built for another CPU. XLA's CPU loader logs a spurious multi-kilobyte "machine feature
+# +prefer-no-gather is not supported" error at every cache hit (openxla/xla#44565: it compares
+# LLVM tuning flags as if they were ISA features); with the cache on and TF_CPP_MIN_LOG_LEVEL
+# unset, XLA's C++ log is therefore limited to fatal messages (Python errors are unaffected).
+if _cache is None:
+    _base = _os.environ.get("XDG_CACHE_HOME") or _os.path.join(_os.path.expanduser("~"), ".cache")
+    _cache = _os.path.join(_base, "jaxslosh", "xla")
+if _cache and not jax.config.jax_compilation_cache_dir:
+    import hashlib as _hashlib
+    import platform as _platform
+
+    _cpu = _platform.processor() or ""
+    try:
+        with open("/proc/cpuinfo") as _f:
+            _cpu = "".join(ln for ln in _f if ln.startswith(("model name", "flags")))
+    except OSError:
+        pass
+    _tag = f"{_platform.machine()}-{_hashlib.sha1(_cpu.encode()).hexdigest()[:12]}"
+    jax.config.update("jax_compilation_cache_dir", _os.path.join(_cache, _tag))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 
 __version__ = "0.2.0"
 

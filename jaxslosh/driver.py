@@ -5,7 +5,7 @@ A chunk is a whole number of output intervals; each output interval is a ``lax.s
 ``steps_per_output`` steps followed by one measurement (probes, sensors, health). After every
 chunk the host:
 
-1. reads the neighbour-list overflow flag; on overflow it reallocates the list with 50 %
+1. reads the neighbour-list overflow flag; on overflow it reallocates the list with 20 %
    more capacity from the chunk's starting state and recomputes the chunk (nothing from the
    overflowed chunk is kept);
 2. checks health (non-finite values, particles that left the domain, density error > 20 %)
@@ -271,8 +271,10 @@ def _run_sph(scene: Scene, out, progress: bool, plot: bool, neighbor_capacity, c
 
 
 def _grown(nbrs) -> int:
-    """Capacity after an overflow: 50 % more slots than the list that overflowed."""
-    return int(math.ceil(nbrs.max_occupancy * 1.5))
+    """Capacity after an overflow: 20 % more slots than the list that overflowed (the list
+    starts at 1.1 x the occupancy of the still lattice; every slot costs force work at every
+    step, so the growth is kept small)."""
+    return int(math.ceil(nbrs.max_occupancy * 1.2))
 
 
 def _write_snapshot(writer: ResultsWriter, sys: SPHSystem, state: SPHState, params) -> None:

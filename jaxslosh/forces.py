@@ -3,8 +3,13 @@ artificial viscosity (9) and the optional Balsara switch.
 
 The per-pair physics is written once, for rows i against their neighbour slots j (arrays of
 shape (rows, K)); a padded slot (mask False) contributes exactly zero to every sum and to every
-gradient. Units: positions m, velocities m/s, densities kg/m^3, pressures Pa, masses kg (per
-metre of tank breadth, 2D), rates kg/m^3/s and m/s^2.
+gradient. The pair geometry (separations, kernel gradients, relative velocities) is computed
+once per step in :func:`pair_geometry` and shared by the continuity and momentum passes (they
+see the same positions and velocities): one gather and one exponential per pair, not two
+(measured 1.4x faster per step than separate passes, benchmarks/step_variants.py).
+
+Units: positions m, velocities m/s, densities kg/m^3, pressures Pa, masses kg (per metre of
+tank breadth, 2D), rates kg/m^3/s and m/s^2.
 """
 
 from __future__ import annotations
@@ -14,11 +19,11 @@ from dataclasses import dataclass, field
 import jax
 import jax.numpy as jnp
 
-from jaxslosh.kernels import kernel_gradient
+from jaxslosh.kernels import kernel_gradient_factor
 
-__all__ = ["SPHParams", "pressure_from_density", "density_from_pressure", "sound_speed_at",
-           "velocity_gradients", "continuity_rate", "momentum_rate",
-           "balsara_switch"]
+__all__ = ["SPHParams", "PairGeometry", "pair_geometry", "pressure_from_density",
+           "density_from_pressure", "sound_speed_at", "velocity_gradients", "continuity_rate",
+           "momentum_rate", "balsara_switch"]
 
 GAMMA = 7.0  # Tait exponent, eq. (16)
 
@@ -61,63 +66,80 @@ def sound_speed_at(rho, params: SPHParams):
     return params.c0 * (rho / params.rho0) ** (0.5 * (GAMMA - 1.0))
 
 
-def _pairs(pos_i, pos_j, mask):
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class PairGeometry:
+    """Rows i against their neighbour slots j at one instant, shared by every pass of a step
+    (continuity, Balsara switch, momentum): each is (R, K) or (R, K, 2) for R rows and K slots.
+
+    dr: r_i - r_j (m); r2: |r_ij|^2 (m^2); grad_factor: F_ij (1/m^4) with
+    grad_i W_ij = F_ij r_ij (eq. 10), exactly zero outside the support and on padded slots;
+    v_ij: v_i - v_j (m/s); v_dot_r: v_ij . r_ij (m^2/s).
+    """
+
+    dr: jax.Array
+    r2: jax.Array
+    grad_factor: jax.Array
+    v_ij: jax.Array
+    v_dot_r: jax.Array
+
+
+def pair_geometry(pos_i, vel_i, pos_j, vel_j, mask, h) -> PairGeometry:
+    """The :class:`PairGeometry` of rows i (``pos_i, vel_i`` (R, 2)) against their neighbours
+    (``pos_j, vel_j`` (R, K, 2)); ``mask`` (R, K) marks real neighbours.
+
+    A padded slot holds some real particle's (finite) data; its grad_factor is set to exactly
+    zero, and every rate is a sum of grad_factor times finite pair terms, so padded slots add
+    nothing to the rates or to their derivatives (no 0/0 or 0 * inf anywhere).
+    """
     dr = pos_i[:, None, :] - pos_j
     r2 = jnp.sum(dr * dr, axis=-1)
-    # Padded slots sit far away; zero them explicitly so nothing depends on the padding.
-    dr = jnp.where(mask[..., None], dr, 0.0)
-    r2 = jnp.where(mask, r2, 1e6)
-    return dr, r2
+    v_ij = vel_i[:, None, :] - vel_j
+    factor = jnp.where(mask, kernel_gradient_factor(r2, h), 0.0)
+    return PairGeometry(dr=dr, r2=r2, grad_factor=factor, v_ij=v_ij,
+                        v_dot_r=jnp.sum(v_ij * dr, axis=-1))
 
 
-def velocity_gradients(pos_i, vel_i, rho_i, pos_j, vel_j, m_j, mask, h):
+def velocity_gradients(pairs: PairGeometry, rho_i, m_j):
     """SPH divergence and (2D scalar) curl of v at rows i (1/s), for the Balsara switch:
     div v_i = -(1/rho_i) sum_j m_j v_ij . grad W_ij,
     curl v_i = -(1/rho_i) sum_j m_j v_ij x grad W_ij.
     """
-    dr, r2 = _pairs(pos_i, pos_j, mask)
-    grad = kernel_gradient(dr, r2, h) * m_j[..., None]
-    v_ij = vel_i[:, None, :] - vel_j
-    div = -jnp.sum(v_ij[..., 0] * grad[..., 0] + v_ij[..., 1] * grad[..., 1], axis=1) / rho_i
-    curl = -jnp.sum(v_ij[..., 0] * grad[..., 1] - v_ij[..., 1] * grad[..., 0], axis=1) / rho_i
+    mf = m_j * pairs.grad_factor
+    v, dr = pairs.v_ij, pairs.dr
+    div = -jnp.sum(mf * pairs.v_dot_r, axis=1) / rho_i
+    curl = -jnp.sum(mf * (v[..., 0] * dr[..., 1] - v[..., 1] * dr[..., 0]), axis=1) / rho_i
     return div, curl
 
 
-def continuity_rate(pos_i, vel_i, pos_j, vel_j, m_j, mask, h):
+def continuity_rate(pairs: PairGeometry, m_j):
     """Density rate of rows i (kg/m^3/s), eq. (7): drho_i/dt = sum_j m_j v_ij . grad_i W_ij.
 
-    Shapes: ``*_i`` (R, ...) for R rows, ``*_j`` (R, K, ...) for K neighbour slots, ``mask``
-    (R, K) marks real neighbours (padded slots have m_j = 0 and contribute nothing).
+    ``m_j`` (R, K) are the neighbour masses (kg per m of breadth); padded slots contribute
+    nothing whatever their mass, since their kernel gradient is zero.
     """
-    dr, r2 = _pairs(pos_i, pos_j, mask)
-    grad = kernel_gradient(dr, r2, h)
-    v_ij = vel_i[:, None, :] - vel_j
-    return jnp.sum(m_j * jnp.sum(v_ij * grad, axis=-1), axis=1)
+    return jnp.sum(m_j * pairs.grad_factor * pairs.v_dot_r, axis=1)
 
 
-def momentum_rate(pos_i, vel_i, rho_i, p_i, switch_i,
-                  pos_j, vel_j, rho_j, p_j, m_j, switch_j, mask, params: SPHParams):
+def momentum_rate(pairs: PairGeometry, rho_i, p_i, switch_i, rho_j, p_j, m_j, switch_j,
+                  params: SPHParams):
     """Pressure + artificial-viscosity acceleration of rows i (m/s^2), eqs. (8)-(9).
 
     dv_i/dt = -sum_j m_j (p_i / rho_i^2 + p_j / rho_j^2 + Pi_ij) grad_i W_ij, with Monaghan's
     Pi_ij on approaching pairs only (PHYSICS_NOTES s.1): mu_ij = h v_ij . r_ij / (r^2 + 0.01 h^2)
     <= 0, Pi_ij = (-alpha c_ij mu_ij + beta mu_ij^2) / rho_ij >= 0, optionally scaled by the mean
-    Balsara factor of the pair (``switch_*``; ignored when params.balsara is False). The body
-    force is added by the caller.
+    Balsara factor of the pair (``switch_*``; ignored when params.balsara is False). ``*_i`` are
+    (R,), ``*_j`` (R, K). The body force is added by the caller.
     """
     h = params.h
-    dr, r2 = _pairs(pos_i, pos_j, mask)
-    grad = kernel_gradient(dr, r2, h)                      # grad_i W_ij (1/m^3), (R, K, 2)
-    v_ij = vel_i[:, None, :] - vel_j                       # (R, K, 2)
-    v_dot_r = jnp.sum(v_ij * dr, axis=-1)
-    mu = h * jnp.minimum(v_dot_r, 0.0) / (r2 + 0.01 * h * h)
+    mu = h * jnp.minimum(pairs.v_dot_r, 0.0) / (pairs.r2 + 0.01 * h * h)
     c_ij = 0.5 * (sound_speed_at(rho_i, params)[:, None] + sound_speed_at(rho_j, params))
     rho_ij = 0.5 * (rho_i[:, None] + rho_j)
     visc = (-params.alpha * c_ij * mu + params.beta * mu * mu) / rho_ij
     if params.balsara:
         visc = visc * 0.5 * (switch_i[:, None] + switch_j)
     coeff = m_j * (p_i[:, None] / rho_i[:, None] ** 2 + p_j / rho_j**2 + visc)
-    return -jnp.sum(coeff[..., None] * grad, axis=1)
+    return -jnp.sum((coeff * pairs.grad_factor)[..., None] * pairs.dr, axis=1)
 
 
 def balsara_switch(div, curl, c, h):

@@ -44,6 +44,7 @@ from jaxslosh.forces import (
     continuity_rate,
     density_from_pressure,
     momentum_rate,
+    pair_geometry,
     pressure_from_density,
     sound_speed_at,
     velocity_gradients,
@@ -143,57 +144,69 @@ class SPHSystem:
         j = jnp.where(mask, idx_w, 0)
         p_f = pressure_from_density(density, params)
         force = body_force(motion, self.time_of(step), self.wall_position)
-        p_w, _ = sensor_pressure(self.wall_position, force, position[j], density[j], p_f[j],
-                                 mask, params.h)
+        fluid = jnp.concatenate([position, density[:, None], p_f[:, None]], axis=1)[j]
+        p_w, _ = sensor_pressure(self.wall_position, force, fluid[..., :2], fluid[..., 2],
+                                 fluid[..., 3], mask, params.h)
         return p_w
 
-    def density_rate(self, params: SPHParams, position, velocity, density, idx):
-        """drho/dt (Nf,) of the fluid particles, eq. (7); walls move with the tank (v = 0).
-
-        A wall particle has the fixed volume V_w of its lattice cell; in eq. (7) it enters
-        with the mass rho_i V_w of the fluid particle it meets (the fluid volume it replaces).
-        """
+    def fluid_pairs(self, params: SPHParams, position, velocity, idx):
+        """The fluid rows' neighbour slots at one instant: (j (Nf, K) neighbour index, 0 on
+        padded slots; mask (Nf, K) real neighbours; :class:`PairGeometry`). Walls move with the
+        tank (v = 0 in its frame). Positions and velocities of the neighbours are fetched in
+        one gather of (x, z, vx, vz) rows."""
         nf, nw = self.n_fluid, self.n_wall
         idx_f = idx[:nf]
         mask = idx_f < nf + nw
         j = jnp.where(mask, idx_f, 0)
+        kinematics = jnp.concatenate(
+            [self.all_positions(position),
+             jnp.concatenate([velocity, jnp.zeros((nw, 2), velocity.dtype)])], axis=1)[j]
+        pairs = pair_geometry(position, velocity, kinematics[..., :2], kinematics[..., 2:],
+                              mask, params.h)
+        return j, mask, pairs
+
+    def _continuity_masses(self, density, j):
+        """Neighbour masses in eq. (7) (Nf, K): a wall particle has the fixed volume V_w of its
+        lattice cell and enters with the mass rho_i V_w of the fluid particle it meets (the
+        fluid volume it replaces)."""
+        nf, nw = self.n_fluid, self.n_wall
         fluid_mass_j = jnp.concatenate([self.fluid_mass, jnp.zeros((nw,), self.dtype)])[j]
-        m_j = jnp.where(j >= nf, density[:, None] * self.wall_volume, fluid_mass_j)
-        m_j = jnp.where(mask, m_j, 0.0)
-        vel_all = jnp.concatenate([velocity, jnp.zeros((nw, 2), velocity.dtype)])
-        return continuity_rate(position, velocity, self.all_positions(position)[j], vel_all[j],
-                               m_j, mask, params.h)
+        return jnp.where(j >= nf, density[:, None] * self.wall_volume, fluid_mass_j)
+
+    def density_rate(self, params: SPHParams, position, velocity, density, idx, pairs=None):
+        """drho/dt (Nf,) of the fluid particles, eq. (7). ``pairs`` is the
+        (j, mask, PairGeometry) of :meth:`fluid_pairs` when the caller has it."""
+        j, mask, geometry = (self.fluid_pairs(params, position, velocity, idx) if pairs is None
+                             else pairs)
+        return continuity_rate(geometry, self._continuity_masses(density, j))
 
     def acceleration(self, params: SPHParams, position, velocity, density, step, idx,
-                     motion: Motion | None = None):
+                     motion: Motion | None = None, pairs=None):
         """dv/dt (Nf, 2) of the fluid particles: eq. (8) with (9), walls by eq. (17), plus the
         tank-frame body force (14)-(15). A wall particle's mass is rho_w V_w, so that its
-        pressure term m_w p_w / rho_w^2 = V_w p_w / rho_w matches that of a fluid particle."""
+        pressure term m_w p_w / rho_w^2 = V_w p_w / rho_w matches that of a fluid particle.
+        ``pairs`` as in :meth:`density_rate`."""
         motion = self.motion if motion is None else motion
         nf, nw = self.n_fluid, self.n_wall
+        j, mask, geometry = (self.fluid_pairs(params, position, velocity, idx) if pairs is None
+                             else pairs)
         p_f = pressure_from_density(density, params)
         p_w = self.wall_pressure(params, position, density, step, idx, motion)
         rho_w = density_from_pressure(p_w, params)
-        idx_f = idx[:nf]
-        mask = idx_f < nf + nw
-        j = jnp.where(mask, idx_f, 0)
-        m_all = jnp.concatenate([self.fluid_mass, rho_w * self.wall_volume])
-        m_j = jnp.where(mask, m_all[j], 0.0)
-        vel_all = jnp.concatenate([velocity, jnp.zeros((nw, 2), velocity.dtype)])
-        pos_j, vel_j = self.all_positions(position)[j], vel_all[j]
-        rho_j = jnp.concatenate([density, rho_w])[j]
-        p_j = jnp.concatenate([p_f, p_w])[j]
+        # One gather of (rho, p, m) rows for the neighbours' thermodynamic state.
+        thermo = jnp.stack([jnp.concatenate([density, rho_w]), jnp.concatenate([p_f, p_w]),
+                            jnp.concatenate([self.fluid_mass, rho_w * self.wall_volume])],
+                           axis=1)[j]
+        rho_j, p_j, m_j = thermo[..., 0], thermo[..., 1], thermo[..., 2]
         if params.balsara:
-            div, curl = velocity_gradients(position, velocity, density, pos_j, vel_j, m_j,
-                                           mask, params.h)
+            div, curl = velocity_gradients(geometry, density, m_j)
             sw_f = balsara_switch(div, curl, sound_speed_at(density, params), params.h)
             # A wall particle takes the switch of the fluid particle it interacts with.
             sw_all = jnp.concatenate([sw_f, jnp.zeros((nw,), sw_f.dtype)])
             sw_j = jnp.where(j >= nf, sw_f[:, None], sw_all[j])
         else:
             sw_f = sw_j = None
-        acc = momentum_rate(position, velocity, density, p_f, sw_f,
-                            pos_j, vel_j, rho_j, p_j, m_j, sw_j, mask, params)
+        acc = momentum_rate(geometry, density, p_f, sw_f, rho_j, p_j, m_j, sw_j, params)
         return acc + body_force(motion, self.time_of(step), position, velocity)
 
     def time_of(self, step):
@@ -231,9 +244,11 @@ class SPHSystem:
         density drift (eq. 7), the forces at t^{n+1} (eqs. 8-9, 14-17) and the last kick."""
         dt = jnp.asarray(self.dt, self.dtype)
         step = state.step + 1
-        drho = self.density_rate(params, position, v_half, state.density, nbrs.idx)  # (7)
+        pairs = self.fluid_pairs(params, position, v_half, nbrs.idx)     # shared by (7) and (8)
+        drho = self.density_rate(params, position, v_half, state.density, nbrs.idx, pairs)
         density = state.density + dt * drho                              # drift (density)
-        acc = self.acceleration(params, position, v_half, density, step, nbrs.idx, motion)
+        acc = self.acceleration(params, position, v_half, density, step, nbrs.idx, motion,
+                                pairs)
         return SPHState(position, v_half + 0.5 * dt * acc, density, acc, drho, step)  # kick
 
     def step(self, state: SPHState, nbrs, params: SPHParams, motion: Motion | None = None):

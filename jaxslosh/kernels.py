@@ -34,11 +34,15 @@ def kernel(r, h):
     return kernel_from_r2(r * r, h)
 
 
+def kernel_gradient_factor(r2, h):
+    """F (1/m^4) with grad_i W_ij = F(r2) (r_i - r_j), for the squared distance r2 (m^2)."""
+    q2 = r2 / (h * h)
+    return jnp.where(q2 < SUPPORT**2, -2.0 * jnp.exp(-q2) * (_NORM / h**4), 0.0)
+
+
 def kernel_gradient(dr, r2, h):
     """grad_i W_ij (1/m^3) for dr = r_i - r_j (..., 2) with squared length r2 (...)."""
-    q2 = r2 / (h * h)
-    factor = jnp.where(q2 < SUPPORT**2, -2.0 * jnp.exp(-q2) * (_NORM / h**4), 0.0)
-    return factor[..., None] * dr
+    return kernel_gradient_factor(r2, h)[..., None] * dr
 
 
 def kernel_dwdr(r, h):

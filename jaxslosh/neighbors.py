@@ -99,7 +99,7 @@ class NeighborSearch:
 
 
 def make_neighbor_search(lower: np.ndarray, upper: np.ndarray, h: float, skin: float,
-                         capacity_multiplier: float = 1.25) -> NeighborSearch:
+                         capacity_multiplier: float = 1.1) -> NeighborSearch:
     """Neighbour search for particles within the box [lower, upper] (tank coordinates, m)."""
     cutoff = SUPPORT * h
     margin = cutoff + skin

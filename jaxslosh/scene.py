@@ -150,7 +150,8 @@ class Numerics:
                                    "(or give mach)", unit="m/s", lo=0, lo_open=True)
     mach: float | None = _f("float", None, doc="sqrt(g d) / c0 (default 0.1)", lo=0,
                             hi=0.3, lo_open=True)
-    cfl: float = _f("float", 0.25, doc="dt = cfl * h / (1.1 c0), dt <= cfl sqrt(h / a_max)",
+    cfl: float = _f("float", 0.35,
+                    doc="dt = cfl h / (c0 + sqrt(g d)), dt <= cfl sqrt(h / a_max)",
                     lo=0, hi=0.5, lo_open=True)
     dt: float | None = _f("float", None, doc="fixed time step (default: from cfl); "
                           "rejected if above the CFL/force limits", unit="s", lo=0, lo_open=True)

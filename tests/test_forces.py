@@ -9,6 +9,7 @@ from jaxslosh.forces import (
     balsara_switch,
     density_from_pressure,
     momentum_rate,
+    pair_geometry,
     pressure_from_density,
     sound_speed_at,
     velocity_gradients,
@@ -33,13 +34,14 @@ def test_internal_forces_sum_to_zero(balsara):
     p = pressure_from_density(rho, params)
     mask = jnp.ones(idx.shape, bool)
     pos_j, vel_j, rho_j, p_j, m_j = pos[idx], vel[idx], rho[idx], p[idx], mass[idx]
+    pairs = pair_geometry(pos, vel, pos_j, vel_j, mask, params.h)
     if balsara:
-        div, curl = velocity_gradients(pos, vel, rho, pos_j, vel_j, m_j, mask, params.h)
+        div, curl = velocity_gradients(pairs, rho, m_j)
         sw = balsara_switch(div, curl, sound_speed_at(rho, params), params.h)
         sw_j = sw[idx]
     else:
         sw = sw_j = None
-    acc = momentum_rate(pos, vel, rho, p, sw, pos_j, vel_j, rho_j, p_j, m_j, sw_j, mask, params)
+    acc = momentum_rate(pairs, rho, p, sw, rho_j, p_j, m_j, sw_j, params)
     total = jnp.sum(mass[:, None] * acc, axis=0)
     scale = jnp.sum(jnp.abs(mass[:, None] * acc))
     # Pairwise antisymmetric terms cancel exactly; float64 round-off over ~14000 pairs: ~1e-13.
