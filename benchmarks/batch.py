@@ -20,10 +20,12 @@ import platform
 import time
 from pathlib import Path
 
+# isort: off
+import jaxslosh  # noqa: F401  (before jax: one CPU device per core, log level)
 import jax
 import numpy as np
+# isort: on
 
-import jaxslosh  # noqa: F401  (before jax starts: one CPU device per core)
 from jaxslosh.batch import _place, _sharding, batch_layout, make_batch, plan_calls
 from jaxslosh.scene import Sweep, load_scene, sweep_cases
 

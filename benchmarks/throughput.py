@@ -29,17 +29,19 @@ import os
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import platform  # noqa: E402
 import resource  # noqa: E402
-import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+# isort: off
+import jaxslosh  # noqa: E402  (before jax: XLA flags and log level)
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
+# isort: on
 
-import jaxslosh  # noqa: E402  (before jax: sets XLA flags)
+from _report import report  # noqa: E402  (benchmarks/_report.py)
+
 from jaxslosh.driver import _grown, make_simulation  # noqa: E402
 
 CONFIG = Path(__file__).parents[1] / "configs" / "faltinsen_T1.3.toml"
@@ -118,7 +120,6 @@ def measure(dx: float, warmup: float, duration: float, dtype: str, numba: bool) 
     rows = [row("jaxslosh", wall, dict(rebuilds=rebuilds, neighbor_slots=int(nbrs.max_occupancy),
                                        compile_s=compile_s, peak_rss_mb=_peak_rss_mb()))]
     if numba:
-        sys.path.insert(0, str(Path(__file__).parent))
         import reference_numba
 
         ref = reference_numba.NumbaSPH(system)
@@ -145,13 +146,9 @@ def main() -> None:
     p.add_argument("--no-numba", action="store_true", help="jaxslosh only")
     p.add_argument("--json", help="also write all rows to this JSON file")
     args = p.parse_args()
-    rows = []
-    for dx in args.dx:
-        for r in measure(dx, args.warmup, args.duration, args.dtype, not args.no_numba):
-            print(json.dumps(r), flush=True)
-            rows.append(r)
-    if args.json:
-        Path(args.json).write_text(json.dumps(rows, indent=1) + "\n")
+    report((r for dx in args.dx
+            for r in measure(dx, args.warmup, args.duration, args.dtype, not args.no_numba)),
+           args.json)
 
 
 if __name__ == "__main__":

@@ -6,9 +6,11 @@ time step) and returns an :class:`SPHSystem`; ``system.init()`` gives the initia
 Both are pure: state in, state out.
 
 Time stepping (PHYSICS_NOTES s.1 on eqs. 18-19): a symplectic kick-drift-kick (velocity
-Verlet) step with one force evaluation per step (one continuity pass and one momentum pass
-over the neighbour list). The density is a position-like variable (it is the time integral
-of d/dt sum_j m_j W_ij), so it drifts with the positions:
+Verlet) step with one force evaluation per step: the pair geometry of the drifted positions
+is computed once (one gather, one kernel exponential per pair) and serves the continuity pass
+and, after the density drift and the wall sensors, the momentum pass. The density is a
+position-like variable (it is the time integral of d/dt sum_j m_j W_ij), so it drifts with
+the positions:
 
     v^{n+1/2} = v^n + dt/2 a^n                                           kick
     r^{n+1}   = r^n + dt v^{n+1/2}                                       drift
@@ -16,7 +18,7 @@ of d/dt sum_j m_j W_ij), so it drifts with the positions:
     a^{n+1}   = a(r^{n+1}, v^{n+1/2}, rho^{n+1}, t^{n+1})                eqs. (8)-(9), (14)-(17)
     v^{n+1}   = v^{n+1/2} + dt/2 a^{n+1}                                 kick
 
-The continuity pass is cheap (positions and velocities only). Lagging the density behind the
+The continuity pass needs positions and velocities only. Lagging the density behind the
 positions instead (rho^{n+1/2} = rho^n + dt/2 (drho/dt)^n, the naive half-step form) made the
 acoustic modes blow up in still water above CFL ~ 0.1; this form ran stably up to CFL 0.5
 (measured on the Faltinsen scene), which is therefore the limit above which a fixed

@@ -2,9 +2,11 @@
 
 The list is built with cutoff 3h + skin and rebuilt (inside the jitted step, by jax-md's own
 displacement test) only when some particle has moved more than skin / 2 since the last build.
-Its capacity is static: overflow sets a flag that the driver reads on the host after every
-chunk, then it reallocates with headroom and recomputes that chunk. A pair is never silently
-dropped: results of an overflowed chunk are discarded, not written.
+Its capacity is static, 1.1 x the densest row at allocation (jax-md's default 1.25 x costs
+13-30 % more force work per step at dx = 0.01-0.02, every slot being evaluated at every
+step: benchmarks/step_variants.py). Overflow sets a flag that the driver reads on the host
+after every chunk, then it reallocates with 20 % more slots and recomputes that chunk. A pair
+is never silently dropped: results of an overflowed chunk are discarded, not written.
 
 jax-md's cell list needs coordinates in [0, box); tank coordinates (origin at the inner lower
 left corner, walls at negative x and z) are shifted by ``offset`` before every call.
@@ -39,7 +41,7 @@ class NeighborSearch:
     def allocate(self, positions, capacity: int | None = None, exact: bool = False):
         """A new list for ``positions`` (N, 2).
 
-        By default jax-md sizes it at 1.25 x the current maximum occupancy; ``capacity`` raises
+        By default it is sized at 1.1 x the current maximum occupancy; ``capacity`` raises
         that to at least ``capacity`` slots per particle, or with ``exact=True`` sets it to
         exactly ``capacity`` (which may overflow at once: used to test the recovery).
         """

@@ -62,3 +62,33 @@ def test_equation_of_state_round_trip_and_sound_speed():
     np.testing.assert_allclose(np.asarray(sound_speed_at(rho, params)) ** 2,
                                np.asarray(dp / (2 * eps)), rtol=1e-7)
     assert float(pressure_from_density(jnp.asarray(1000.0), params)) == 0.0
+
+
+@pytest.mark.parametrize("balsara", [False, True])
+def test_shared_pair_geometry_equals_separate_passes(balsara):
+    """The step evaluates the pair geometry once for continuity (7) and momentum (8); the rates
+    must equal those of each pass gathering and evaluating the kernel on its own (float64,
+    same operations: equal to 1e-12 relative). Run on a sloshing state with walls in range."""
+    import jax
+
+    from helpers import make_scene
+    from jaxslosh.integrate import make_system
+
+    scene = make_scene(surge={"amplitude": 0.02, "frequency_ratio": 1.0},
+                       numerics={"dx": 0.04, "balsara": balsara})
+    sys = make_system(scene)
+    state, nbrs = sys.init()
+    step = jax.jit(lambda s, nb: sys.step(s, nb, sys.params))
+    for _ in range(30):
+        state, nbrs = step(state, nbrs)
+    v_half, pos = sys.drift(state)
+    nbrs = sys.neighbors.update(sys.all_positions(pos), nbrs)
+    fused = sys.complete(state, v_half, pos, nbrs, sys.params)
+    drho = sys.density_rate(sys.params, pos, v_half, state.density, nbrs.idx)
+    rho = state.density + sys.dt * drho
+    acc = sys.acceleration(sys.params, pos, v_half, rho, state.step + 1, nbrs.idx)
+    np.testing.assert_allclose(np.asarray(fused.density_rate), np.asarray(drho), rtol=1e-12,
+                               atol=1e-12 * float(jnp.max(jnp.abs(drho))))
+    np.testing.assert_allclose(np.asarray(fused.acceleration), np.asarray(acc), rtol=1e-12,
+                               atol=1e-12 * float(jnp.max(jnp.abs(acc))))
+    assert float(jnp.max(jnp.abs(drho))) > 0.0
