@@ -11,8 +11,8 @@ cases and 1.22x for 16 on 2 cores, where one run keeps 1.4 cores busy). Single r
 first device and are unaffected (2.04 vs 2.08 ms/step).
 This must happen before JAX starts its backend: import jaxslosh before using jax.
 
-Compiled programs are kept in a persistent cache (``JAXSLOSH_CACHE_DIR``, default
-``~/.cache/jaxslosh/xla``; empty disables it), so a scene compiles once, not once per process.
+``JAXSLOSH_CACHE_DIR=<folder>`` turns on a persistent compilation cache, so a scene compiles
+once, not once per process (off by default; see below).
 
     >>> import jaxslosh
     >>> scene = jaxslosh.load_scene("configs/faltinsen_T1.3.toml", {"numerics.dx": 0.04})
@@ -28,7 +28,7 @@ if "xla_force_host_platform_device_count" not in _flags:
     _os.environ["XLA_FLAGS"] = f"{_flags} --xla_force_host_platform_device_count={_count}".strip()
 
 _cache = _os.environ.get("JAXSLOSH_CACHE_DIR")
-if _cache is None or _cache:
+if _cache:
     # XLA reads its C++ log level when jaxlib loads, so this precedes "import jax" (see below).
     _os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
 
@@ -38,17 +38,15 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
-# Persistent compilation cache: a scene compiled once (any process) starts at once the next time
-# (measured: a 1 s run at dx = 0.04 took 8.2 s, then 2.6 s). JAXSLOSH_CACHE_DIR sets the folder
-# (default ~/.cache/jaxslosh/xla, or under XDG_CACHE_HOME); set it empty to disable.
-# Entries go to a subfolder per CPU model and feature set, so a shared home folder never serves
-# code built for another CPU. XLA's CPU loader logs a spurious multi-kilobyte "machine feature
-# +prefer-no-gather is not supported" error at every cache hit (openxla/xla#44565: it compares
-# LLVM tuning flags as if they were ISA features); with the cache on and TF_CPP_MIN_LOG_LEVEL
-# unset, XLA's C++ log is therefore limited to fatal messages (Python errors are unaffected).
-if _cache is None:
-    _base = _os.environ.get("XDG_CACHE_HOME") or _os.path.join(_os.path.expanduser("~"), ".cache")
-    _cache = _os.path.join(_base, "jaxslosh", "xla")
+# Persistent compilation cache, opt-in: JAXSLOSH_CACHE_DIR=<folder> keeps compiled programs
+# across processes (measured: a 10 s run at dx = 0.02 took 53.3 s, then 46.1 s; a 1 s run at
+# dx = 0.04 8.2 s, then 2.6 s). Off by default: jax 0.10 crashed (segfault) writing a program
+# sharded over two CPU devices to it (the coupled-study sweep). Entries go to a subfolder per
+# CPU model and feature set, so a shared folder never serves code built for another CPU. XLA's
+# CPU loader logs a spurious multi-kilobyte "machine feature +prefer-no-gather is not
+# supported" error at every cache hit (openxla/xla#44565: it checks LLVM tuning flags as ISA
+# features); with the cache on and TF_CPP_MIN_LOG_LEVEL unset, XLA's C++ log is therefore
+# limited to fatal messages (Python errors are unaffected).
 if _cache and not jax.config.jax_compilation_cache_dir:
     import hashlib as _hashlib
     import platform as _platform
