@@ -71,6 +71,7 @@ _API = {
     "SimulationError": "driver", "run": "driver", "make_simulation": "driver",
     "Results": "io", "SweepResults": "io", "load_results": "io",
     "SweepError": "batch", "sweep": "batch",
+    "calibrate": "calibration", "CalibrationError": "calibration",
 }
 __all__ = [*_API, "__version__"]
 

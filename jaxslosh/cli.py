@@ -15,6 +15,12 @@
         jaxslosh.plot.plot_results(DIR, record=CSV)   (plot_sweep(DIR) for a sweep)
     jaxslosh chart speed-accuracy [--out DIR] [--dx ...] [--small-dx ...]
         jaxslosh.chart.speed_accuracy(DIR, dx=..., small_dx=...)
+    jaxslosh calibrate CONFIG [--record CSV] --param NAME[=START] [--param ...]
+                       [--window T0 T1] [--iterations N] [--learning-rate LR]
+                       [--segment S] [--out DIR]
+        jaxslosh.calibrate(jaxslosh.load_scene(CONFIG, {k: v, ...}), record=CSV,
+                           params=["NAME=START", ...], window=(T0, T1), iterations=N,
+                           learning_rate=LR, segment=S, out=DIR)
 
 Bad input prints one line naming the field and exits with status 2; a run that goes bad
 prints the step, time and cause and exits with status 3, keeping DIR/results.h5 (a sweep
@@ -80,6 +86,29 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("run_dir")
     pl.add_argument("--record", default=None, help="CSV record (t_s, eta_m) to compare with")
     pl.add_argument("--out", default=None, help="PNG path (default DIR/probes.png)")
+    ca = sub.add_parser("calibrate", help="fit continuous parameters to a probe record by "
+                        "gradient descent through the run; writes DIR/calibration.h5")
+    ca.add_argument("config", help="scene TOML file")
+    ca.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                    help="override a scene key (repeatable)")
+    ca.add_argument("--record", default=None, help="CSV record t_s, eta_m (default: the "
+                    "scene's [record] file)")
+    ca.add_argument("--param", action="append", default=[], metavar="NAME[=START]",
+                    help="parameter to fit (repeatable): numerics.alpha, numerics.beta, "
+                         "numerics.sound_speed (SPH) or modal.damping (modal models)")
+    ca.add_argument("--window", type=float, nargs=2, default=None, metavar=("T0", "T1"),
+                    help="fitting window in s (default: the scene's [record] window)")
+    ca.add_argument("--iterations", type=int, default=10, help="optimiser steps (default 10)")
+    ca.add_argument("--learning-rate", type=float, default=0.25,
+                    help="Adam step on log p (default 0.25, i.e. up to about 25 %% per step)")
+    ca.add_argument("--segment", type=float, default=1.0, metavar="SECONDS",
+                    help="SPH: truncate the adjoint every SECONDS (default 1; 0 = the exact "
+                         "derivative of the whole run, chaotic beyond a few seconds)")
+    ca.add_argument("--out", default=None, help="output folder (default "
+                    "runs/<name>_calibration/)")
+    ca.add_argument("--no-evaluate", action="store_true", help="skip the full-length runs "
+                    "before and after (no held-out metrics, no probe plot)")
+    ca.add_argument("--quiet", action="store_true")
     ch = sub.add_parser("chart", help="charts that compare models (rerunnable, cached runs)")
     ch.add_argument("which", choices=["speed-accuracy"])
     ch.add_argument("--out", default="runs/chart", help="output folder (default runs/chart)")
@@ -108,6 +137,8 @@ def main(argv: list[str] | None = None) -> int:
             return _run(args)
         if args.command == "sweep":
             return _sweep(args)
+        if args.command == "calibrate":
+            return _calibrate(args)
         if args.command == "animate":
             from jaxslosh.animate import animate
 
@@ -235,6 +266,26 @@ def _run(args) -> int:
         if metrics:
             print(f"probe {scene.record.probe}: RMS error {metrics['rms']:.4f} m, "
                   f"correlation {metrics['correlation']:.3f} against {scene.record.file}")
+    return 0
+
+
+def _calibrate(args) -> int:
+    from jaxslosh.calibration import calibrate, parse_param
+    from jaxslosh.driver import SimulationError
+
+    params = [parse_param(p) for p in args.param] or [("numerics.alpha", None)]
+    scene = _scene(args)
+    try:
+        res = calibrate(scene, record=args.record, params=params, window=args.window,
+                        iterations=args.iterations, learning_rate=args.learning_rate,
+                        out=args.out, progress=not args.quiet,
+                        evaluate=not args.no_evaluate, segment=args.segment)
+    except SimulationError as exc:
+        return _fail(f"a forward run failed: {exc}", 3)
+    print("calibrated: " + ", ".join(f"{k} = {v:.5g}" for k, v in res.calibrated.items()))
+    for label, m in res.metrics.items():
+        print(f"  {label:6s} fit window RMS {m['fit_rms']:.4f} m, r {m['fit_correlation']:.3f}"
+              f"; held-out RMS {m['holdout_rms']:.4f} m, r {m['holdout_correlation']:.3f}")
     return 0
 
 

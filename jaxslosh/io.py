@@ -35,7 +35,7 @@ import h5py
 import numpy as np
 
 __all__ = ["ResultsWriter", "Results", "SweepWriter", "SweepResults", "load_results",
-           "load_if_complete", "HEALTH_SERIES"]
+           "load_if_complete", "HEALTH_SERIES", "write_calibration", "load_calibration"]
 
 # The health series every SPH run (and every case of a sweep) writes, one value per output.
 HEALTH_SERIES = ("max_density_error", "max_speed", "particles_outside", "rebuilds")
@@ -387,3 +387,88 @@ def _load_sweep(path: Path, f) -> SweepResults:
         else {},
         cases={k: decode(f["cases"][k][()]) for k in f["cases"]},
         snapshot_times=np.array([f["snapshots"][s].attrs["time"] for s in snaps]))
+
+
+# --------------------------------------------------------------------------------------------
+# Calibrations: calibration.h5 (jaxslosh.calibration)
+# --------------------------------------------------------------------------------------------
+#
+# Layout (N optimiser steps; N + 1 iterates, the last one evaluated but not stepped from):
+#
+#     /                     attrs: config_toml (the starting scene), jaxslosh_version, model,
+#                                  params (comma-separated names), record_file, window (2,) s,
+#                                  optimizer, learning_rate, iterations, parameterisation,
+#                                  start_<p>, calibrated_<p>, best_iteration, status
+#     history/loss          (N+1,)  misfit L (m^2) on the window
+#     history/rms           (N+1,)  sqrt(L) (m)
+#     history/<p>           (N+1,)  the parameter, e.g. history/numerics.alpha
+#     history/grad_<p>      (N+1,)  dL/dp (m^2 per unit of p)
+#     history/wall_s        (N+1,)  seconds for that iteration's misfit and gradient
+#     history/rebuilds      (N+1,)  neighbour-list rebuilds in that run (SPH; 0 for modal)
+#     record/time, record/elevation       the whole record (s, m)
+#     before/time, before/elevation       probe series of the starting scene, full run (s, m)
+#     after/time, after/elevation         probe series of the calibrated scene (s, m)
+#         attrs of before/after: fit_rms (m), fit_correlation, holdout_rms (m),
+#         holdout_correlation, holdout_points, run_dir (its results.h5)
+
+
+def write_calibration(path: Path, result, scene, record, window, settings: dict,
+                      before_dir: Path | None = None, after_dir: Path | None = None) -> Path:
+    """Write a :class:`jaxslosh.calibration.CalibrationResult` to ``path`` (layout above)."""
+    from jaxslosh import __version__
+    from jaxslosh.scene import scene_to_toml
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with h5py.File(tmp, "w") as f:
+        attrs = dict(config_toml=scene_to_toml(scene), jaxslosh_version=__version__,
+                     model=scene.model, params=",".join(result.names),
+                     window=np.asarray(window, float),
+                     best_iteration=int(np.argmin(result.history["loss"])), **settings)
+        for n in result.names:
+            attrs[f"start_{n}"] = result.start[n]
+            attrs[f"calibrated_{n}"] = result.calibrated[n]
+        for k, v in attrs.items():
+            f.attrs[k] = v
+        for k, v in result.history.items():
+            f.create_dataset(f"history/{k}", data=np.asarray(v))
+        t_rec, eta_rec = record
+        f.create_dataset("record/time", data=np.asarray(t_rec, float))
+        f.create_dataset("record/elevation", data=np.asarray(eta_rec, float))
+        probe = scene.record.probe if scene.record is not None else 0
+        for label, run_dir in (("before", before_dir), ("after", after_dir)):
+            if run_dir is None:
+                continue
+            res = load_results(run_dir)
+            g = f.create_group(label)
+            g.create_dataset("time", data=res.probe_time)
+            g.create_dataset("elevation", data=res.elevation[:, probe])
+            g.attrs["run_dir"] = str(run_dir)
+            for k, v in result.metrics.get(label, {}).items():
+                g.attrs[k] = v
+        f.attrs["status"] = "completed"
+    tmp.replace(path)   # never a half-written calibration.h5
+    return path
+
+
+def load_calibration(path: str | Path) -> dict[str, Any]:
+    """Read ``DIR/calibration.h5`` (or the file) into nested dicts of numpy arrays:
+    ``attrs``, ``history``, ``record`` and, if present, ``before`` / ``after`` (each with its
+    metrics under ``attrs``)."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "calibration.h5"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no calibration file")
+    out: dict[str, Any] = {}
+    with h5py.File(path, "r", locking=False) as f:
+        out["attrs"] = {k: (v.decode() if isinstance(v, bytes) else v)
+                        for k, v in f.attrs.items()}
+        for g in ("history", "record", "before", "after"):
+            if g in f:
+                out[g] = {k: f[g][k][()] for k in f[g]}
+                if f[g].attrs:
+                    out[g]["attrs"] = dict(f[g].attrs)
+    out["path"] = path
+    return out

@@ -142,6 +142,7 @@ def solve_modal(scene: Scene, times, damping=None, second_order: bool = False,
     """
     basis = _scene_basis(scene)
     motion = make_motion(scene) if motion is None else motion
+    t_last = float(np.asarray(times)[-1])   # static (sizes the step budget), also under jit
     times = jnp.asarray(times, jnp.float64)
     xi = jnp.asarray(damping_ratios(scene) if damping is None else damping, jnp.float64)
     omega = jnp.asarray(basis.omega)
@@ -177,7 +178,7 @@ def solve_modal(scene: Scene, times, damping=None, second_order: bool = False,
     if jumps:
         controller = diffrax.ClipStepSizeController(controller, jump_ts=jnp.asarray(jumps))
     t1 = times[-1]
-    n_steps = int(200 * float(t1) * basis.omega[-1] / (2 * math.pi)) + 10000
+    n_steps = int(200 * t_last * basis.omega[-1] / (2 * math.pi)) + 10000
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(rhs), diffrax.Dopri8(), t0=t0, t1=t1, dt0=1e-3, y0=y0, args=xi,
         saveat=diffrax.SaveAt(ts=times), stepsize_controller=controller, max_steps=n_steps)

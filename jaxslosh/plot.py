@@ -115,3 +115,61 @@ def plot_sweep(run_dir: str | Path, out: str | Path | None = None, probe: int = 
     fig.savefig(png, dpi=110)
     plt.close(fig)
     return png
+
+
+def plot_calibration(out_dir: str | Path) -> list[Path]:
+    """Plot ``out_dir/calibration.h5``: ``loss.png`` (misfit and parameters against the
+    iteration) and ``probe.png`` (the record with the probe series before and after)."""
+    from jaxslosh.io import load_calibration
+
+    cal = load_calibration(out_dir)
+    out_dir = cal["path"].parent
+    hist, attrs = cal["history"], cal["attrs"]
+    names = str(attrs["params"]).split(",")
+    it = np.arange(len(hist["loss"]))
+    fig, axes = plt.subplots(1 + len(names), 1, figsize=(7, 2.6 * (1 + len(names))),
+                             sharex=True, squeeze=False)
+    ax = axes[0, 0]
+    ax.semilogy(it, hist["rms"], "o-")
+    best = int(attrs["best_iteration"])
+    ax.semilogy([best], [hist["rms"][best]], "r*", ms=12, label=f"lowest (iteration {best})")
+    window = np.asarray(attrs["window"])
+    ax.set_ylabel(f"RMS misfit, {window[0]:g}-{window[1]:g} s (m)")
+    ax.legend(fontsize=8)
+    ax.set_title(f"calibration of {', '.join(names)} ({attrs.get('optimizer', '')}, "
+                 f"lr {attrs.get('learning_rate', '')} on log p)", fontsize=10)
+    for k, n in enumerate(names):
+        axes[k + 1, 0].plot(it, hist[n], "o-")
+        axes[k + 1, 0].set_ylabel(n)
+    axes[-1, 0].set_xlabel("iteration")
+    fig.tight_layout()
+    loss_png = out_dir / "loss.png"
+    fig.savefig(loss_png, dpi=110)
+    plt.close(fig)
+    pngs = [loss_png]
+    if "after" in cal:
+        fig, ax = plt.subplots(figsize=(10, 4))
+        ax.axvspan(window[0], window[1], color="0.92", label="fitting window")
+        for label, style in (("before", "C0--"), ("after", "C3-")):
+            g = cal[label]
+            m = g["attrs"]
+            ax.plot(g["time"], g["elevation"], style, lw=1.2,
+                    label=f"{label}: fit RMS {m['fit_rms'] * 1e3:.1f} mm, "
+                          f"r {m['fit_correlation']:.3f}; "
+                          f"held-out RMS {m['holdout_rms'] * 1e3:.1f} mm, "
+                          f"r {m['holdout_correlation']:.3f}")
+        ax.plot(cal["record"]["time"], cal["record"]["elevation"], "k.", ms=3,
+                label=f"record {Path(str(attrs.get('record_file', ''))).name}")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("elevation (m)")
+        ax.legend(loc="upper left", fontsize=8)
+        cal_txt = ", ".join(f"{n} {attrs[f'start_{n}']:.4g} -> {attrs[f'calibrated_{n}']:.4g}"
+                            for n in names)
+        ax.set_title(f"probe before and after calibration: {cal_txt}", fontsize=10)
+        fig.tight_layout()
+        probe_png = out_dir / "probe.png"
+        fig.savefig(probe_png, dpi=110)
+        plt.close(fig)
+        pngs.append(probe_png)
+    return pngs
+

@@ -1,0 +1,180 @@
+"""Gradient calibration against the Faltinsen record: cost of a gradient, and what the two
+tiers reach.
+
+    python benchmarks/calibration.py gradient [--dx 0.02] [--duration 10] [--json]
+        one misfit (forward run) against one misfit + gradient (reverse mode, checkpointed per
+        output interval), each in a fresh process: compile time, run time, peak RSS.
+    python benchmarks/calibration.py fit [--dx 0.02] [--window 0 5] [--iterations 10]
+                                         [--learning-rate 0.3] [--check-dx 0.01] [--json]
+        calibrates numerics.alpha of the SPH scene and modal.damping of the linear and
+        second-order models on the window, reports RMS error and correlation before and
+        after on the window and on the held-out rest of the record (to 9.9 s), and runs the
+        calibrated viscosity at --check-dx too (same alpha, and the alpha that keeps the
+        artificial kinematic viscosity nu = alpha h c0 / 8 of the calibrated run).
+
+Runs go to runs/bench_calibration/. ``--json`` writes docs/calibration_<part>.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+# isort: off
+import jaxslosh  # noqa: E402  (before jax: 64-bit types, compilation-cache settings)
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+# isort: on
+
+from _report import report  # noqa: E402  (benchmarks/_report.py)
+
+CONFIG = "configs/faltinsen_T1.3.toml"
+OUT = Path("runs/bench_calibration")
+
+
+def _measure(kind: str, dx: float, duration: float) -> dict:
+    """In this process: compile and run one misfit (kind = forward) or misfit + gradient."""
+    from jaxslosh.calibration import _misfit_of, sph_series_fn
+    from jaxslosh.driver import make_simulation
+    from jaxslosh.records import load_record, resolve_record
+
+    scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": dx, "run.duration": duration})
+    sim = make_simulation(scene)
+    n_out = sim.n_outputs
+    times = np.arange(n_out + 1) * scene.run.output_interval
+    t_rec, eta_rec = load_record(resolve_record(scene.record.file, scene.source))
+    keep = t_rec <= times[-1]
+    series = sph_series_fn(sim, ("numerics.alpha",), n_out, 0)
+
+    def loss(values, nbrs):
+        elevation, info = series(values, nbrs)
+        return _misfit_of(times, elevation, t_rec[keep], eta_rec[keep]), info
+
+    sys_ = sim.system
+    start = sys_.all_positions(sys_.initial_position)
+    # Capacity of a moving flow (the calibration takes that of its forward run): 1.3 x still.
+    nbrs = sys_.neighbors.allocate(start)
+    nbrs = sys_.neighbors.allocate(start, int(np.ceil(1.3 * nbrs.max_occupancy)))
+    fn = jax.value_and_grad(loss, has_aux=True) if kind == "gradient" else loss
+    x = np.array([scene.numerics.alpha], np.float32)
+    t0 = time.perf_counter()
+    compiled = jax.jit(fn).lower(x, nbrs).compile()
+    t_compile = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    out = jax.block_until_ready(compiled(x, nbrs))
+    t_run = time.perf_counter() - t0
+    if kind == "gradient":
+        (value, info), grad = out
+        grad = float(np.asarray(grad)[0])
+    else:
+        value, info = out
+        grad = None
+    return dict(kind=kind, dx=dx, duration_s=duration, n_fluid=sys_.n_fluid,
+                steps=n_out * sys_.steps_per_output, outputs=n_out,
+                neighbor_slots=int(nbrs.max_occupancy), compile_s=round(t_compile, 1),
+                run_s=round(t_run, 1), misfit_rms_m=float(np.sqrt(value)), grad_alpha=grad,
+                overflow=bool(info["overflow"]), rebuilds=int(info["rebuilds"]),
+                peak_rss_gib=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20, 2))
+
+
+def gradient_part(args) -> list[dict]:
+    rows = []
+    for kind in ("forward", "gradient"):
+        cmd = [sys.executable, __file__, "_measure", kind, "--dx", str(args.dx),
+               "--duration", str(args.duration)]
+        done = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ))
+        if done.returncode != 0:
+            sys.exit(f"{kind} failed:\n{done.stderr[-3000:]}")
+        rows.append(json.loads(done.stdout.strip().splitlines()[-1]))
+        print(rows[-1], flush=True)
+    fwd, grad = rows
+    print(f"gradient / forward: run time {grad['run_s'] / fwd['run_s']:.2f}x, "
+          f"peak RSS {grad['peak_rss_gib']:.2f} / {fwd['peak_rss_gib']:.2f} GiB")
+    return rows
+
+
+def fit_part(args) -> list[dict]:
+    from jaxslosh.calibration import calibrate
+
+    window = tuple(args.window)
+    rows = []
+    base = jaxslosh.load_scene(CONFIG, {"numerics.dx": args.dx})
+    t0 = time.perf_counter()
+    sph = calibrate(base, params=["numerics.alpha"], window=window,
+                    iterations=args.iterations, learning_rate=args.learning_rate,
+                    out=OUT / f"sph_dx{args.dx:g}")
+    wall = time.perf_counter() - t0
+    rows += _rows(f"SPH dx {args.dx:g}", "numerics.alpha", sph, wall)
+    for model in ("linear", "second_order"):
+        scene = jaxslosh.load_scene(CONFIG, {"model": model})
+        t0 = time.perf_counter()
+        res = calibrate(scene, params=["modal.damping=0.005"], window=window,
+                        iterations=args.iterations + 10, learning_rate=args.learning_rate,
+                        out=OUT / model)
+        rows += _rows(model, "modal.damping", res, time.perf_counter() - t0)
+    alpha = sph.calibrated["numerics.alpha"]
+    if args.check_dx:
+        from jaxslosh.driver import run
+        from jaxslosh.records import compare, load_record, resolve_record
+
+        fine = jaxslosh.load_scene(CONFIG, {"numerics.dx": args.check_dx})
+        t_rec, eta_rec = load_record(resolve_record(fine.record.file, fine.source))
+        ratio = base.smoothing_length * base.sound_speed / (fine.smoothing_length
+                                                            * fine.sound_speed)
+        for label, a in (("start alpha", fine.numerics.alpha), ("same alpha", alpha),
+                         ("same nu", alpha * ratio)):
+            scene = fine.replace(**{"numerics.alpha": a})
+            t0 = time.perf_counter()
+            res = run(scene, OUT / f"check_dx{args.check_dx:g}_alpha{a:.4g}", plot=False)
+            w = time.perf_counter() - t0
+            fit = compare(res.probe_time, res.elevation[:, 0], t_rec, eta_rec, *window)
+            held = compare(res.probe_time, res.elevation[:, 0], t_rec, eta_rec, window[1], 9.9)
+            rows.append(dict(model=f"SPH dx {args.check_dx:g} ({label})", param="numerics.alpha",
+                             start="", calibrated=round(a, 5), fit_rms_m=fit["rms"],
+                             fit_r=fit["correlation"], holdout_rms_m=held["rms"],
+                             holdout_r=held["correlation"], wall_s=round(w, 1)))
+    return rows
+
+
+def _rows(label, name, res, wall) -> list[dict]:
+    out = []
+    for when in ("before", "after"):
+        m = res.metrics[when]
+        out.append(dict(model=f"{label} ({when})", param=name, start=res.start[name],
+                        calibrated=res.calibrated[name] if when == "after" else res.start[name],
+                        fit_rms_m=m["fit_rms"], fit_r=m["fit_correlation"],
+                        holdout_rms_m=m["holdout_rms"], holdout_r=m["holdout_correlation"],
+                        wall_s=round(wall, 1) if when == "after" else "",
+                        iterations=len(res.history["loss"]) - 1,
+                        mean_gradient_s=round(float(np.mean(res.history["wall_s"][1:])), 1)
+                        if len(res.history["wall_s"]) > 1 else ""))
+    return out
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("part", choices=["gradient", "fit", "_measure"])
+    p.add_argument("kind", nargs="?", default=None, help=argparse.SUPPRESS)
+    p.add_argument("--dx", type=float, default=0.02)
+    p.add_argument("--duration", type=float, default=10.0)
+    p.add_argument("--window", type=float, nargs=2, default=[0.0, 5.0])
+    p.add_argument("--iterations", type=int, default=6)
+    p.add_argument("--learning-rate", type=float, default=0.3)
+    p.add_argument("--check-dx", type=float, default=0.01, help="0 to skip")
+    p.add_argument("--json", action="store_true")
+    args = p.parse_args()
+    if args.part == "_measure":
+        print(json.dumps(_measure(args.kind, args.dx, args.duration)))
+        return
+    rows = gradient_part(args) if args.part == "gradient" else fit_part(args)
+    report(rows, Path("docs") / f"calibration_{args.part}.json" if args.json else None)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,570 @@
+"""Calibration of continuous scene parameters against a measured probe record, by gradient
+descent through the whole simulation.
+
+The misfit (m^2) of a model probe series eta(t; p) against a record (t_k, eta_k) is
+
+    L(p) = (1 / K) sum_k (eta(t_k; p) - eta_k)^2,      t_k in the fitting window [t0, t1],
+
+with the model series (sampled every run.output_interval) linearly interpolated at the
+record's own times; its square root is the RMS error that ``records.compare`` reports.
+
+SPH tier (``numerics.alpha``, ``numerics.beta``, ``numerics.sound_speed``): reverse-mode
+``jax.grad`` through every leap-frog step. The run is a ``lax.scan`` over output intervals,
+each interval a ``jax.checkpoint``-ed ``lax.scan`` over its steps: the backward pass keeps one
+(state, neighbour list) carry per output interval and recomputes the steps of one interval at a
+time, so memory grows with the number of outputs, not with the number of steps (10 s at
+dx = 0.02, 29,500 steps: peak 3.5 GiB against 1.0 GiB for the forward run,
+``python benchmarks/calibration.py gradient``). Neighbour lists are rebuilt inside the
+step as in a forward run: their integer indices carry no derivative, the positions do (the
+derivative of a run is that of its sequence of neighbour sets, which is piecewise constant in
+p). Padded neighbour slots and coincident particles add exactly zero to every rate and its
+derivative (forces.pair_geometry; the kernel is written in r^2, no sqrt). The capacity of the
+list is that of a forward run of the starting scene; an overflow during calibration grows it
+and retraces, as the driver does. The time step stays that of the starting scene (a run's dt
+is static); a sound speed above the stability limit of that dt is clipped to it. A new sound
+speed restarts from the hydrostatic density of its own equation of state (eq. 16).
+
+The exact derivative of a long SPH run is chaotic. Particle-scale perturbations grow
+exponentially along the trajectory, and so does the adjoint: measured on the Faltinsen scene
+(misfit in alpha at alpha = 0.05 against a +-10 % central difference of the same runs), the
+two agree within 4-6 % for windows of 1-2 s at dx = 0.04, differ 4x at 3 s and 80x with the
+wrong sign at 8 s; over 10 s at dx = 0.02 the adjoint reaches 1e15 (the secant slope is
+~1e-2). The calibration therefore truncates the adjoint (truncated backpropagation through
+time): the run is cut into segments of ``segment`` seconds (default 1 s, 50 outputs), and the
+state at the start of each segment is held constant in the derivative (its value is that of
+the one continuous forward run). The gradient is then the sum of each segment's own
+sensitivity: finite and of bounded size, but biased (it misses how a parameter's effect in
+earlier segments carries into later ones; at a 2 s window at dx = 0.05 it is 35 % larger
+than the exact one with 1 s segments). It vanishes where the residual does, so the parameter
+of a record made by the simulator itself is a fixed point (recovered within 10 % in
+tests/test_calibration.py), and the calibration reports the iterate of lowest *exact* misfit. ``segment = 0`` (or None) gives the
+exact derivative, right for windows up to a couple of seconds.
+
+Modal tier (``modal.damping``, models "linear" and "second_order"): the damping ratio xi of
+every mode, through diffrax's reverse-mode adjoint of the modal ODEs (PHYSICS_NOTES s.2).
+
+Parameters are kept positive by optimising u = log p with optax's Adam; ``history/grad_<p>``
+holds the derivative dL/dp in physical units (m^2 per unit of p).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time as wallclock
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxslosh.scene import Scene, SceneError
+
+__all__ = ["CALIBRATABLE", "CalibrationError", "CalibrationResult", "Misfit", "calibrate",
+           "parse_param", "make_misfit", "sph_misfit", "modal_misfit"]
+
+# name -> (tier, what it is, unit)
+CALIBRATABLE: dict[str, tuple[str, str, str]] = {
+    "numerics.alpha": ("sph", "Monaghan artificial viscosity alpha, eq. (9)", ""),
+    "numerics.beta": ("sph", "Monaghan artificial viscosity beta, eq. (9)", ""),
+    "numerics.sound_speed": ("sph", "artificial sound speed c0, eq. (16)", "m/s"),
+    "modal.damping": ("modal", "damping ratio xi of every mode (modal models)", ""),
+}
+# Truncated-adjoint segment (s): the derivative of a long SPH run is chaotic (module docstring).
+DEFAULT_SEGMENT = 1.0
+_SPH_FIELD = {"numerics.alpha": "alpha", "numerics.beta": "beta", "numerics.sound_speed": "c0"}
+
+
+class CalibrationError(SceneError):
+    """Bad calibration input; the message names the option or key and what is allowed."""
+
+
+def parse_param(text: str) -> tuple[str, float | None]:
+    """``"numerics.alpha"`` or ``"numerics.alpha=0.05"`` (a starting value) -> (name, start)."""
+    name, _, start = text.partition("=")
+    name = name.strip()
+    if name not in CALIBRATABLE:
+        raise CalibrationError(f"--param {name}: not a calibratable parameter; allowed: "
+                               f"{', '.join(CALIBRATABLE)}")
+    if not start:
+        return name, None
+    try:
+        value = float(start)
+    except ValueError:
+        raise CalibrationError(f"--param {name}: starting value {start!r} is not a number"
+                               ) from None
+    if not (math.isfinite(value) and value > 0):
+        raise CalibrationError(f"--param {name}: starting value must be a positive finite "
+                               f"number (the parameter is optimised as log p), got {start}")
+    return name, value
+
+
+def scene_value(scene: Scene, name: str) -> float:
+    """The current value of a calibratable parameter in a scene."""
+    if name == "numerics.alpha":
+        return scene.numerics.alpha
+    if name == "numerics.beta":
+        return scene.numerics.beta
+    if name == "numerics.sound_speed":
+        return scene.sound_speed
+    damping = scene.modal_settings.damping
+    if isinstance(damping, tuple):
+        if len(set(damping)) > 1:
+            raise CalibrationError("modal.damping: calibration fits one ratio for all modes; "
+                                   "give a single value (or --param modal.damping=START)")
+        damping = damping[0]
+    return float(damping)
+
+
+def with_values(scene: Scene, values: dict[str, float]) -> Scene:
+    """The scene with the parameters set to ``values`` ({name: value})."""
+    return scene.replace(**{k: float(v) for k, v in values.items()})
+
+
+# ---------------------------------------------------------------------------- misfits
+@dataclass(frozen=True)
+class Misfit:
+    """A differentiable misfit of one scene against a record over a window.
+
+    ``value_and_grad(p)`` takes the physical parameter values (K,) in the order of ``names``
+    and returns (L in m^2, dL/dp (K,), info dict); ``times`` (s) are the output times of the
+    series it compares. ``retrace()`` rebuilds the traced function (after an overflow).
+    """
+
+    names: tuple[str, ...]
+    scene: Scene
+    record_time: np.ndarray
+    record_elevation: np.ndarray
+    window: tuple[float, float]
+    times: np.ndarray
+    _state: dict = field(repr=False, default_factory=dict)
+
+    def value_and_grad(self, values) -> tuple[float, np.ndarray, dict]:
+        return self._state["value_and_grad"](np.asarray(values, float))
+
+    def value(self, values) -> float:
+        """L (m^2) only (a forward run)."""
+        return self._state["value"](np.asarray(values, float))
+
+
+def _window_points(record_time, record_elevation, window, t_model_end):
+    t0, t1 = window
+    keep = (record_time >= t0) & (record_time <= min(t1, t_model_end))
+    if keep.sum() < 2:
+        raise CalibrationError(f"--window {t0} {t1}: fewer than two record points fall in "
+                               f"the window (record spans {record_time[0]:.3f}-"
+                               f"{record_time[-1]:.3f} s)")
+    return record_time[keep], record_elevation[keep]
+
+
+def _misfit_of(times, series, t_rec, eta_rec):
+    """L (m^2) of a series (T,) sampled at ``times`` against record points (eq. at the top)."""
+    model = jnp.interp(jnp.asarray(t_rec, series.dtype), jnp.asarray(times, series.dtype),
+                       series)
+    return jnp.mean((model - jnp.asarray(eta_rec, series.dtype)) ** 2)
+
+
+def sph_series_fn(sim, names: tuple[str, ...], n_outputs: int, probe: int,
+                  segment_outputs: int | None = None):
+    """The probe series of an SPH simulation as a function of parameter values:
+    ``series(values (K,), nbrs) -> (elevation (n_outputs + 1,) in m at t = 0, dt_out, ...,
+    info)``, differentiable in ``values``; ``nbrs`` is a neighbour list of the initial
+    positions. Checkpointed per output interval (module docstring). With
+    ``segment_outputs`` the derivative is truncated every that many outputs (the state at a
+    segment's start is held constant in the derivative; the values are unchanged)."""
+    from jaxslosh.forces import GAMMA, pressure_from_density
+    from jaxslosh.probes import probe_elevation
+
+    system = sim.system
+    base = system.params
+    hydrostatic = pressure_from_density(system.initial_density, base)   # Pa, at t = 0
+    cell_volume = system.fluid_mass / system.initial_density             # m^2
+    steps = system.steps_per_output
+    seg = n_outputs if not segment_outputs else min(int(segment_outputs), n_outputs)
+    n_segments = -(-n_outputs // seg)
+
+    def series(values, nbrs0):
+        values = jnp.asarray(values, system.dtype)
+        params = dataclasses.replace(
+            base, **{_SPH_FIELD[n]: values[i] for i, n in enumerate(names)})
+        sys = system
+        if "numerics.sound_speed" in names:
+            # Hydrostatic start of the new equation of state, inverse of eq. (16).
+            rho = params.rho0 * (1.0 + hydrostatic / params.tait_b) ** (1.0 / GAMMA)
+            sys = dataclasses.replace(system, initial_density=rho, fluid_mass=rho * cell_volume)
+
+        def measure(state):
+            volume = sys.fluid_mass / state.density
+            return probe_elevation(sim.probe_geometry, state.position, volume)[probe]
+
+        def interval(carry, _):
+            def body(c, _):
+                s, nb = c
+                s2, nb2 = sys.step(s, nb, params)
+                return (s2, nb2), jnp.any(nb2.reference_position != nb.reference_position)
+
+            state, nbrs, rebuilds, worst = carry
+            (state, nbrs), rebuilt = jax.lax.scan(body, (state, nbrs), None, length=steps)
+            worst = jnp.maximum(worst, jnp.max(jnp.abs(state.density / params.rho0 - 1.0)))
+            return (state, nbrs, rebuilds + jnp.sum(rebuilt, dtype=jnp.int32), worst), \
+                measure(state)
+
+        def segment(carry, _):
+            state, *rest = carry
+            if seg < n_outputs:   # truncated adjoint: the segment's start is held
+                state = jax.lax.stop_gradient(state)
+            return jax.lax.scan(jax.checkpoint(interval, prevent_cse=False),
+                                (state, *rest), None, length=seg)
+
+        state0, nbrs = sys.init(params, nbrs0)
+        carry = (state0, nbrs, jnp.zeros((), jnp.int32), jnp.zeros((), system.dtype))
+        (state, nbrs, rebuilds, worst), elevation = jax.lax.scan(segment, carry, None,
+                                                                 length=n_segments)
+        elevation = jnp.concatenate([measure(state0)[None],
+                                     elevation.reshape(-1)[:n_outputs]])
+        finite = (jnp.all(jnp.isfinite(state.position)) & jnp.all(jnp.isfinite(state.velocity))
+                  & jnp.all(jnp.isfinite(state.density)))
+        info = dict(overflow=nbrs.did_buffer_overflow, rebuilds=rebuilds,
+                    max_density_error=worst, finite=finite)
+        return elevation, info
+
+    return series
+
+
+def sph_misfit(scene: Scene, record_time, record_elevation, names: tuple[str, ...],
+               window: tuple[float, float], neighbor_capacity: int | None = None,
+               probe: int | None = None, segment: float | None = DEFAULT_SEGMENT) -> Misfit:
+    """The :class:`Misfit` of an SPH scene (see the module docstring). The run covers
+    [0, t1]; ``neighbor_capacity`` sets the initial slots per particle (default: those of the
+    still lattice, grown on overflow). ``segment`` (s) truncates the adjoint every that many
+    seconds (None or 0: the exact derivative of the whole run; module docstring)."""
+    from jaxslosh.driver import _grown, make_simulation
+
+    t1 = window[1]
+    run = scene.run
+    n_outputs = int(math.ceil(t1 / run.output_interval - 1e-9))
+    sim = make_simulation(scene.replace(**{"run.duration": n_outputs * run.output_interval}))
+    times = np.arange(n_outputs + 1) * run.output_interval
+    t_rec, eta_rec = _window_points(np.asarray(record_time), np.asarray(record_elevation),
+                                    window, times[-1])
+    probe = scene.record.probe if (probe is None and scene.record is not None) else (probe or 0)
+    seg_outputs = (int(round(segment / run.output_interval)) or 1) if segment else None
+    series = sph_series_fn(sim, names, n_outputs, probe, seg_outputs)
+    c_max = _max_sound_speed(sim)
+    state: dict = {}
+
+    def loss(values, nbrs0):
+        elevation, info = series(values, nbrs0)
+        return _misfit_of(times, elevation, t_rec, eta_rec), info
+
+    start = sim.system.all_positions(sim.system.initial_position)
+    state["nbrs"] = sim.system.neighbors.allocate(start, neighbor_capacity)
+    grad_fn = jax.jit(jax.value_and_grad(loss, has_aux=True))
+    value_fn = jax.jit(loss)
+
+    def _checked(values):
+        values = np.asarray(values, float)
+        for i, n in enumerate(names):
+            if n == "numerics.sound_speed" and values[i] > c_max:
+                raise CalibrationError(f"numerics.sound_speed: {values[i]:.3g} m/s is above "
+                                       f"the stability limit {c_max:.3g} m/s of the fixed dt")
+        return values
+
+    def _call(fn, values):
+        while True:
+            out = jax.device_get(fn(_checked(values), state["nbrs"]))
+            info = out[1] if fn is value_fn else out[0][1]
+            if not bool(info["overflow"]):
+                return out
+            state["nbrs"] = sim.system.neighbors.allocate(start, _grown(state["nbrs"]))
+
+    def value_and_grad(values):
+        (value, info), grad = _call(grad_fn, values)
+        info = {k: np.asarray(v) for k, v in info.items()}
+        info["neighbor_capacity"] = int(state["nbrs"].max_occupancy)
+        return float(value), np.asarray(grad, float), info
+
+    def value(values):
+        value, _ = _call(value_fn, values)
+        return float(value)
+
+    state.update(value_and_grad=value_and_grad, value=value, c_max=c_max)
+    return Misfit(names=names, scene=scene, record_time=t_rec, record_elevation=eta_rec,
+                  window=window, times=times, _state=state)
+
+
+def _max_sound_speed(sim) -> float:
+    """The largest c0 (m/s) for which the fixed dt stays within the CFL limit 0.5."""
+    from jaxslosh.integrate import STABLE_CFL
+
+    sc = sim.scene
+    return STABLE_CFL * sc.smoothing_length / sim.system.dt - math.sqrt(
+        sc.fluid.gravity * sc.fluid.depth)
+
+
+def modal_misfit(scene: Scene, record_time, record_elevation, window: tuple[float, float],
+                 probe: int | None = None) -> Misfit:
+    """The :class:`Misfit` of a modal scene (model "linear" or "second_order") in its damping
+    ratio xi, the same for every mode; gradient through diffrax."""
+    from jaxslosh.modal import probe_elevation, solve_modal
+
+    run = scene.run
+    n_outputs = int(math.ceil(window[1] / run.output_interval - 1e-9))
+    times = np.arange(n_outputs + 1) * run.output_interval
+    t_rec, eta_rec = _window_points(np.asarray(record_time), np.asarray(record_elevation),
+                                    window, times[-1])
+    probe = scene.record.probe if (probe is None and scene.record is not None) else (probe or 0)
+    modes = scene.modal_settings.modes
+    second = scene.model == "second_order"
+
+    def loss(values):
+        xi = jnp.full((modes,), values[0], jnp.float64)
+        sol = solve_modal(scene, times, damping=xi, second_order=second)
+        return _misfit_of(times, probe_elevation(scene, sol)[:, probe], t_rec, eta_rec)
+
+    grad_fn = jax.jit(jax.value_and_grad(loss))
+    value_fn = jax.jit(loss)
+
+    def value_and_grad(values):
+        value, grad = jax.device_get(grad_fn(jnp.asarray(values, jnp.float64)))
+        return float(value), np.asarray(grad, float), {}
+
+    state = dict(value_and_grad=value_and_grad,
+                 value=lambda v: float(value_fn(jnp.asarray(v, jnp.float64))))
+    return Misfit(names=("modal.damping",), scene=scene, record_time=t_rec,
+                  record_elevation=eta_rec, window=window, times=times, _state=state)
+
+
+def make_misfit(scene: Scene, record: str | Path | None, names, window=None,
+                neighbor_capacity: int | None = None,
+                segment: float | None = DEFAULT_SEGMENT) -> Misfit:
+    """Check the input and build the :class:`Misfit` of the scene's tier. ``record`` is a
+    CSV path (default: the scene's [record] file); ``window`` (t0, t1) in s defaults to the
+    scene's [record] window clipped to the run. ``segment`` (s, SPH) truncates the adjoint
+    (None or 0: the exact derivative of the run)."""
+    names = tuple(names)
+    t_rec, eta_rec = _record(scene, record)
+    window = _window(scene, window, t_rec)
+    tier = _tier(scene, names)
+    if tier == "modal":
+        return modal_misfit(scene, t_rec, eta_rec, window)
+    return sph_misfit(scene, t_rec, eta_rec, names, window, neighbor_capacity, segment=segment)
+
+
+def _record_path(scene: Scene, record) -> Path:
+    from jaxslosh.records import resolve_record
+
+    if record is None:
+        if scene.record is None or not scene.record.file:
+            raise CalibrationError("--record: the scene has no [record] file; give a CSV of "
+                                   "t_s, eta_m")
+        record = scene.record.file
+    return resolve_record(str(record), scene.source)
+
+
+def _record(scene: Scene, record):
+    from jaxslosh.records import load_record
+
+    return load_record(_record_path(scene, record))
+
+
+def _window(scene: Scene, window, t_rec) -> tuple[float, float]:
+    if window is None:
+        rec = scene.record
+        t0 = rec.t_start if rec is not None else 0.0
+        t1 = rec.t_end if (rec is not None and rec.t_end is not None) else float(t_rec[-1])
+        window = (t0, min(t1, scene.run.duration))
+    t0, t1 = (float(w) for w in window)
+    if not (math.isfinite(t0) and math.isfinite(t1) and 0 <= t0 < t1):
+        raise CalibrationError(f"--window {t0} {t1}: needs 0 <= t0 < t1 (s)")
+    return t0, t1
+
+
+def _tier(scene: Scene, names: tuple[str, ...]) -> str:
+    if not names:
+        raise CalibrationError("--param: give at least one parameter, e.g. --param "
+                               "numerics.alpha")
+    if len(set(names)) != len(names):
+        raise CalibrationError(f"--param: a parameter is given twice: {', '.join(names)}")
+    model = scene.model
+    if model == "auto":
+        raise CalibrationError("model: calibration needs a fixed model; set model = \"sph\", "
+                               "\"linear\" or \"second_order\" (e.g. --set model=sph)")
+    tier = "modal" if model in ("linear", "second_order") else "sph"
+    for n in names:
+        if CALIBRATABLE[n][0] != tier:
+            allowed = [k for k, v in CALIBRATABLE.items() if v[0] == tier]
+            raise CalibrationError(f"--param {n}: not a parameter of model = {model!r}; "
+                                   f"allowed: {', '.join(allowed)}")
+    return tier
+
+
+# ---------------------------------------------------------------------------- the optimiser
+@dataclass(frozen=True)
+class CalibrationResult:
+    """History and outcome of :func:`calibrate` (also in ``out/calibration.h5``)."""
+
+    names: tuple[str, ...]
+    history: dict[str, np.ndarray]       # loss (m^2), rms (m), <name>, grad_<name>, wall_s
+    start: dict[str, float]
+    calibrated: dict[str, float]         # the lowest-loss iterate
+    metrics: dict[str, dict[str, float]]  # before/after x fit/holdout: rms, correlation
+    out: Path | None
+
+
+def calibrate(scene: Scene, record: str | Path | None = None,
+              params=("numerics.alpha",), window: tuple[float, float] | None = None,
+              iterations: int = 10, learning_rate: float = 0.25, out: str | Path | None = None,
+              progress: bool = True, evaluate: bool = True,
+              neighbor_capacity: int | None = None,
+              segment: float | None = DEFAULT_SEGMENT) -> CalibrationResult:
+    """Fit ``params`` (names, or "name=start" strings) of ``scene`` to a probe record by
+    ``iterations`` Adam steps on log p (step ``learning_rate`` in log units).
+
+    Writes ``out/calibration.h5`` (default ``runs/<name>_calibration/``; layout in
+    :func:`jaxslosh.io.write_calibration`), and with ``evaluate`` the full-length runs of the
+    starting and calibrated scenes (``out/before``, ``out/after``) with RMS error and
+    correlation on the fitting window and on the held-out rest of the record, and the PNGs
+    ``out/loss.png`` and ``out/probe.png``. ``segment`` (s) truncates the SPH adjoint every
+    that many seconds (0 or None: exact; see the module docstring). Bad input raises
+    :class:`CalibrationError` (or :class:`~jaxslosh.scene.SceneError`,
+    :class:`~jaxslosh.records.RecordError`) before any compute.
+    """
+    import optax
+
+    from jaxslosh.io import write_calibration
+
+    parsed = [parse_param(p) if isinstance(p, str) else p for p in params]
+    names = tuple(n for n, _ in parsed)
+    _tier(scene, names)
+    if not (isinstance(iterations, int) and iterations >= 0):
+        raise CalibrationError(f"--iterations: must be a whole number >= 0, got {iterations}")
+    if segment is not None and not (segment >= 0 and math.isfinite(segment)):
+        raise CalibrationError(f"--segment: must be >= 0 s (0 = exact adjoint), got {segment}")
+    if not (learning_rate > 0 and math.isfinite(learning_rate)):
+        raise CalibrationError(f"--learning-rate: must be positive, got {learning_rate}")
+    start = {}
+    for n, s in parsed:
+        v = scene_value(scene, n) if s is None else s
+        if not v > 0:
+            raise CalibrationError(
+                f"--param {n}: starts at {v} in the scene; the positive parameterisation "
+                f"(log p) needs a positive start, e.g. --param {n}=0.05")
+        start[n] = float(v)
+    scene = with_values(scene, start)
+    record_path = _record_path(scene, record)
+    t_rec, eta_rec = _record(scene, record)
+    window = _window(scene, window, t_rec)
+    _window_points(t_rec, eta_rec, window, window[1])   # enough record points: check now
+    out = Path(out) if out is not None else Path("runs") / f"{scene.name}_calibration"
+    say = print if progress else (lambda *a, **k: None)
+
+    before = None
+    capacity = neighbor_capacity
+    if evaluate:
+        say(f"{scene.name}: forward run of the starting scene ({_fmt(start)})")
+        before = _evaluate(scene, out / "before", (t_rec, eta_rec), window, progress)
+        capacity = capacity or before.get("neighbor_capacity")
+    misfit = _misfit_from_arrays(scene, t_rec, eta_rec, names, window, capacity, segment)
+
+    optimiser = optax.adam(learning_rate)
+    u = jnp.log(jnp.asarray([start[n] for n in names], jnp.float64))
+    opt_state = optimiser.init(u)
+    rows: list[dict] = []
+    say(f"calibrating {', '.join(names)} on {window[0]:g}-{window[1]:g} s "
+        f"({len(misfit.record_time)} record points), {iterations} Adam steps")
+    for it in range(iterations + 1):
+        values = np.exp(np.asarray(u))
+        t0 = wallclock.perf_counter()
+        loss, grad, info = misfit.value_and_grad(values)
+        wall = wallclock.perf_counter() - t0
+        if not (np.isfinite(loss) and np.all(np.isfinite(grad))):
+            at = _fmt(dict(zip(names, values, strict=True)))
+            raise CalibrationError(f"iteration {it}: non-finite misfit or gradient at {at} "
+                                   "(the run blew up; lower --learning-rate or start closer)")
+        rows.append(dict(loss=loss, rms=math.sqrt(loss), wall_s=wall,
+                         **{n: values[i] for i, n in enumerate(names)},
+                         **{f"grad_{n}": grad[i] for i, n in enumerate(names)},
+                         rebuilds=int(info.get("rebuilds", 0))))
+        say(f"  iter {it:3d}  RMS {math.sqrt(loss):.5f} m  "
+            + "  ".join(f"{n} {values[i]:.5g} (dL/dp {grad[i]:+.3e})"
+                        for i, n in enumerate(names)) + f"  [{wall:.1f} s]")
+        if it == iterations:
+            break
+        updates, opt_state = optimiser.update(jnp.asarray(grad * values), opt_state, u)
+        u = optax.apply_updates(u, updates)
+        u = _clip(u, names, misfit)
+    history = {k: np.asarray([r[k] for r in rows]) for k in rows[0]}
+    best = int(np.argmin(history["loss"]))
+    calibrated = {n: float(history[n][best]) for n in names}
+    say(f"calibrated (lowest misfit, iteration {best}): {_fmt(calibrated)}")
+    metrics: dict[str, dict[str, float]] = {}
+    after = None
+    if evaluate:
+        say(f"{scene.name}: forward run of the calibrated scene")
+        after = _evaluate(with_values(scene, calibrated), out / "after", (t_rec, eta_rec),
+                          window, progress)
+        for label, ev in (("before", before), ("after", after)):
+            metrics[label] = {k: v for k, v in ev.items() if k != "neighbor_capacity"}
+    result = CalibrationResult(names=names, history=history, start=start,
+                               calibrated=calibrated, metrics=metrics, out=out)
+    write_calibration(out / "calibration.h5", result, scene, (t_rec, eta_rec), window,
+                      dict(optimizer="adam", learning_rate=learning_rate,
+                           iterations=iterations, parameterisation="log",
+                           adjoint_segment_s=float(segment or 0.0),
+                           record_file=str(record_path)),
+                      before_dir=out / "before" if evaluate else None,
+                      after_dir=out / "after" if evaluate else None)
+    if evaluate:
+        from jaxslosh.plot import plot_calibration
+
+        for png in plot_calibration(out):
+            say(f"wrote {png}")
+        for label in ("before", "after"):
+            m = metrics[label]
+            say(f"  {label:6s} fit RMS {m['fit_rms']:.4f} m r {m['fit_correlation']:.3f} | "
+                f"held-out RMS {m['holdout_rms']:.4f} m r {m['holdout_correlation']:.3f}")
+    say(f"wrote {out / 'calibration.h5'}")
+    return result
+
+
+def _misfit_from_arrays(scene, t_rec, eta_rec, names, window, capacity, segment) -> Misfit:
+    if _tier(scene, names) == "modal":
+        return modal_misfit(scene, t_rec, eta_rec, window)
+    return sph_misfit(scene, t_rec, eta_rec, names, window, capacity, segment=segment)
+
+
+def _clip(u, names, misfit: Misfit):
+    c_max = misfit._state.get("c_max")
+    if c_max is None or "numerics.sound_speed" not in names:
+        return u
+    i = names.index("numerics.sound_speed")
+    return u.at[i].set(jnp.minimum(u[i], math.log(0.999 * c_max)))
+
+
+def _fmt(values: dict[str, float]) -> str:
+    return ", ".join(f"{k} = {v:.5g}" for k, v in values.items())
+
+
+def _evaluate(scene: Scene, out: Path, record, window, progress: bool) -> dict:
+    """Full-length forward run (the driver's; at least to the window's end), and its RMS
+    error and correlation on the window and on the held-out rest of the record."""
+    from jaxslosh.driver import run
+    from jaxslosh.records import compare
+
+    if scene.run.duration < window[1]:
+        scene = scene.replace(**{"run.duration": window[1]})
+    t_rec, eta_rec = record
+    res = run(scene, out, progress=progress, plot=False)
+    probe = scene.record.probe if scene.record is not None else 0
+    series = res.elevation[:, probe]
+    fit = compare(res.probe_time, series, t_rec, eta_rec, window[0], window[1])
+    held = compare(res.probe_time, series, t_rec, eta_rec, window[1], None)
+    info = dict(fit_rms=fit["rms"], fit_correlation=fit["correlation"],
+                holdout_rms=held["rms"], holdout_correlation=held["correlation"],
+                holdout_points=held["points"])
+    capacity = res.attrs.get("neighbor_capacity")
+    if capacity is not None:
+        info["neighbor_capacity"] = int(capacity)
+    return info
