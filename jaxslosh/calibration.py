@@ -37,8 +37,9 @@ sensitivity: finite and of bounded size, but biased (it misses how a parameter's
 earlier segments carries into later ones; at a 2 s window at dx = 0.05 it is 35 % larger
 than the exact one with 1 s segments). It vanishes where the residual does, so the parameter
 of a record made by the simulator itself is a fixed point (recovered within 10 % in
-tests/test_calibration.py), and the calibration reports the iterate of lowest *exact* misfit. ``segment = 0`` (or None) gives the
-exact derivative, right for windows up to a couple of seconds.
+tests/test_calibration.py), and the calibration reports the iterate of lowest *exact*
+misfit. ``segment = 0`` (or None) gives the exact derivative, right for windows up to a
+couple of seconds.
 
 Modal tier (``modal.damping``, models "linear" and "second_order"): the damping ratio xi of
 every mode, through diffrax's reverse-mode adjoint of the modal ODEs (PHYSICS_NOTES s.2).
