@@ -27,7 +27,7 @@ speed restarts from the hydrostatic density of its own equation of state (eq. 16
 The exact derivative of a long SPH run is chaotic. Particle-scale perturbations grow
 exponentially along the trajectory, and so does the adjoint: measured on the Faltinsen scene
 (misfit in alpha at alpha = 0.05 against a +-10 % central difference of the same runs), the
-two agree within 4-6 % for windows of 1-2 s at dx = 0.04, differ 4x at 3 s and 80x with the
+two agree within 3-6 % for windows of 1-2 s at dx = 0.04, differ 4x at 3 s and 80x with the
 wrong sign at 8 s; over 10 s at dx = 0.02 the adjoint reaches 1e15 (the secant slope is
 ~1e-2). The calibration therefore truncates the adjoint (truncated backpropagation through
 time): the run is cut into segments of ``segment`` seconds (default 1 s, 50 outputs), and the
