@@ -60,6 +60,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxslosh.records import load_record
 from jaxslosh.scene import Scene, SceneError
 
 __all__ = ["CALIBRATABLE", "CalibrationError", "CalibrationResult", "Misfit", "calibrate",
@@ -130,7 +131,7 @@ class Misfit:
 
     ``value_and_grad(p)`` takes the physical parameter values (K,) in the order of ``names``
     and returns (L in m^2, dL/dp (K,), info dict); ``times`` (s) are the output times of the
-    series it compares. ``retrace()`` rebuilds the traced function (after an overflow).
+    series it compares.
     """
 
     names: tuple[str, ...]
@@ -252,7 +253,7 @@ def sph_misfit(scene: Scene, record_time, record_elevation, names: tuple[str, ..
     times = np.arange(n_outputs + 1) * run.output_interval
     t_rec, eta_rec = _window_points(np.asarray(record_time), np.asarray(record_elevation),
                                     window, times[-1])
-    probe = scene.record.probe if (probe is None and scene.record is not None) else (probe or 0)
+    probe = _probe_index(scene, probe)
     seg_outputs = (int(round(segment / run.output_interval)) or 1) if segment else None
     series = sph_series_fn(sim, names, n_outputs, probe, seg_outputs)
     c_max = _max_sound_speed(sim)
@@ -318,7 +319,7 @@ def modal_misfit(scene: Scene, record_time, record_elevation, window: tuple[floa
     times = np.arange(n_outputs + 1) * run.output_interval
     t_rec, eta_rec = _window_points(np.asarray(record_time), np.asarray(record_elevation),
                                     window, times[-1])
-    probe = scene.record.probe if (probe is None and scene.record is not None) else (probe or 0)
+    probe = _probe_index(scene, probe)
     modes = scene.modal_settings.modes
     second = scene.model == "second_order"
 
@@ -348,12 +349,23 @@ def make_misfit(scene: Scene, record: str | Path | None, names, window=None,
     scene's [record] window clipped to the run. ``segment`` (s, SPH) truncates the adjoint
     (None or 0: the exact derivative of the run)."""
     names = tuple(names)
-    t_rec, eta_rec = _record(scene, record)
-    window = _window(scene, window, t_rec)
     tier = _tier(scene, names)
+    t_rec, eta_rec = load_record(_record_path(scene, record))
+    return _build_misfit(tier, scene, t_rec, eta_rec, names, _window(scene, window, t_rec),
+                         neighbor_capacity, segment)
+
+
+def _build_misfit(tier, scene, t_rec, eta_rec, names, window, capacity, segment) -> Misfit:
     if tier == "modal":
         return modal_misfit(scene, t_rec, eta_rec, window)
-    return sph_misfit(scene, t_rec, eta_rec, names, window, neighbor_capacity, segment=segment)
+    return sph_misfit(scene, t_rec, eta_rec, names, window, capacity, segment=segment)
+
+
+def _probe_index(scene: Scene, probe: int | None = None) -> int:
+    """The probe the record belongs to: ``probe`` if given, else the scene's [record] probe."""
+    if probe is not None:
+        return probe
+    return scene.record.probe if scene.record is not None else 0
 
 
 def _record_path(scene: Scene, record) -> Path:
@@ -365,12 +377,6 @@ def _record_path(scene: Scene, record) -> Path:
                                    "t_s, eta_m")
         record = scene.record.file
     return resolve_record(str(record), scene.source)
-
-
-def _record(scene: Scene, record):
-    from jaxslosh.records import load_record
-
-    return load_record(_record_path(scene, record))
 
 
 def _window(scene: Scene, window, t_rec) -> tuple[float, float]:
@@ -441,7 +447,7 @@ def calibrate(scene: Scene, record: str | Path | None = None,
 
     parsed = [parse_param(p) if isinstance(p, str) else p for p in params]
     names = tuple(n for n, _ in parsed)
-    _tier(scene, names)
+    tier = _tier(scene, names)
     if not (isinstance(iterations, int) and iterations >= 0):
         raise CalibrationError(f"--iterations: must be a whole number >= 0, got {iterations}")
     if segment is not None and not (segment >= 0 and math.isfinite(segment)):
@@ -458,7 +464,7 @@ def calibrate(scene: Scene, record: str | Path | None = None,
         start[n] = float(v)
     scene = with_values(scene, start)
     record_path = _record_path(scene, record)
-    t_rec, eta_rec = _record(scene, record)
+    t_rec, eta_rec = load_record(record_path)
     window = _window(scene, window, t_rec)
     _window_points(t_rec, eta_rec, window, window[1])   # enough record points: check now
     out = Path(out) if out is not None else Path("runs") / f"{scene.name}_calibration"
@@ -470,7 +476,7 @@ def calibrate(scene: Scene, record: str | Path | None = None,
         say(f"{scene.name}: forward run of the starting scene ({_fmt(start)})")
         before = _evaluate(scene, out / "before", (t_rec, eta_rec), window, progress)
         capacity = capacity or before.get("neighbor_capacity")
-    misfit = _misfit_from_arrays(scene, t_rec, eta_rec, names, window, capacity, segment)
+    misfit = _build_misfit(tier, scene, t_rec, eta_rec, names, window, capacity, segment)
 
     optimiser = optax.adam(learning_rate)
     u = jnp.log(jnp.asarray([start[n] for n in names], jnp.float64))
@@ -510,7 +516,8 @@ def calibrate(scene: Scene, record: str | Path | None = None,
         after = _evaluate(with_values(scene, calibrated), out / "after", (t_rec, eta_rec),
                           window, progress)
         for label, ev in (("before", before), ("after", after)):
-            metrics[label] = {k: v for k, v in ev.items() if k != "neighbor_capacity"}
+            metrics[label] = {k: v for k, v in ev.items()
+                              if k not in ("neighbor_capacity", "time", "elevation", "run_dir")}
     result = CalibrationResult(names=names, history=history, start=start,
                                calibrated=calibrated, metrics=metrics, out=out)
     write_calibration(out / "calibration.h5", result, scene, (t_rec, eta_rec), window,
@@ -518,8 +525,8 @@ def calibrate(scene: Scene, record: str | Path | None = None,
                            iterations=iterations, parameterisation="log",
                            adjoint_segment_s=float(segment or 0.0),
                            record_file=str(record_path)),
-                      before_dir=out / "before" if evaluate else None,
-                      after_dir=out / "after" if evaluate else None)
+                      runs={label: ev for label, ev in (("before", before), ("after", after))
+                            if ev is not None})
     if evaluate:
         from jaxslosh.plot import plot_calibration
 
@@ -531,12 +538,6 @@ def calibrate(scene: Scene, record: str | Path | None = None,
                 f"held-out RMS {m['holdout_rms']:.4f} m r {m['holdout_correlation']:.3f}")
     say(f"wrote {out / 'calibration.h5'}")
     return result
-
-
-def _misfit_from_arrays(scene, t_rec, eta_rec, names, window, capacity, segment) -> Misfit:
-    if _tier(scene, names) == "modal":
-        return modal_misfit(scene, t_rec, eta_rec, window)
-    return sph_misfit(scene, t_rec, eta_rec, names, window, capacity, segment=segment)
 
 
 def _clip(u, names, misfit: Misfit):
@@ -552,8 +553,9 @@ def _fmt(values: dict[str, float]) -> str:
 
 
 def _evaluate(scene: Scene, out: Path, record, window, progress: bool) -> dict:
-    """Full-length forward run (the driver's; at least to the window's end), and its RMS
-    error and correlation on the window and on the held-out rest of the record."""
+    """Full-length forward run (the driver's; at least to the window's end): its probe series
+    (``time``, ``elevation``), ``run_dir``, final ``neighbor_capacity``, and RMS error and
+    correlation on the window and on the held-out rest of the record."""
     from jaxslosh.driver import run
     from jaxslosh.records import compare
 
@@ -561,14 +563,13 @@ def _evaluate(scene: Scene, out: Path, record, window, progress: bool) -> dict:
         scene = scene.replace(**{"run.duration": window[1]})
     t_rec, eta_rec = record
     res = run(scene, out, progress=progress, plot=False)
-    probe = scene.record.probe if scene.record is not None else 0
-    series = res.elevation[:, probe]
+    series = res.elevation[:, _probe_index(scene)]
     fit = compare(res.probe_time, series, t_rec, eta_rec, window[0], window[1])
     held = compare(res.probe_time, series, t_rec, eta_rec, window[1], None)
     info = dict(fit_rms=fit["rms"], fit_correlation=fit["correlation"],
                 holdout_rms=held["rms"], holdout_correlation=held["correlation"],
-                holdout_points=held["points"])
-    capacity = res.attrs.get("neighbor_capacity")
-    if capacity is not None:
-        info["neighbor_capacity"] = int(capacity)
+                holdout_points=held["points"], time=res.probe_time, elevation=series,
+                run_dir=str(out))
+    if "neighbor_capacity" in res.attrs:   # SPH runs (the modal models have no list)
+        info["neighbor_capacity"] = int(res.attrs["neighbor_capacity"])
     return info

@@ -101,7 +101,7 @@ def _parser() -> argparse.ArgumentParser:
     ca.add_argument("--iterations", type=int, default=10, help="optimiser steps (default 10)")
     ca.add_argument("--learning-rate", type=float, default=0.25,
                     help="Adam step on log p (default 0.25, i.e. up to about 25 %% per step)")
-    ca.add_argument("--segment", type=float, default=1.0, metavar="SECONDS",
+    ca.add_argument("--segment", type=float, default=None, metavar="SECONDS",
                     help="SPH: truncate the adjoint every SECONDS (default 1; 0 = the exact "
                          "derivative of the whole run, chaotic beyond a few seconds)")
     ca.add_argument("--out", default=None, help="output folder (default "
@@ -270,7 +270,7 @@ def _run(args) -> int:
 
 
 def _calibrate(args) -> int:
-    from jaxslosh.calibration import calibrate, parse_param
+    from jaxslosh.calibration import DEFAULT_SEGMENT, calibrate, parse_param
     from jaxslosh.driver import SimulationError
 
     params = [parse_param(p) for p in args.param] or [("numerics.alpha", None)]
@@ -279,7 +279,8 @@ def _calibrate(args) -> int:
         res = calibrate(scene, record=args.record, params=params, window=args.window,
                         iterations=args.iterations, learning_rate=args.learning_rate,
                         out=args.out, progress=not args.quiet,
-                        evaluate=not args.no_evaluate, segment=args.segment)
+                        evaluate=not args.no_evaluate,
+                        segment=DEFAULT_SEGMENT if args.segment is None else args.segment)
     except SimulationError as exc:
         return _fail(f"a forward run failed: {exc}", 3)
     print("calibrated: " + ", ".join(f"{k} = {v:.5g}" for k, v in res.calibrated.items()))

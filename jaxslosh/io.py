@@ -413,8 +413,10 @@ def _load_sweep(path: Path, f) -> SweepResults:
 
 
 def write_calibration(path: Path, result, scene, record, window, settings: dict,
-                      before_dir: Path | None = None, after_dir: Path | None = None) -> Path:
-    """Write a :class:`jaxslosh.calibration.CalibrationResult` to ``path`` (layout above)."""
+                      runs: dict[str, dict] | None = None) -> Path:
+    """Write a :class:`jaxslosh.calibration.CalibrationResult` to ``path`` (layout above).
+    ``runs`` maps "before" / "after" to the forward run's ``time``, ``elevation`` (the
+    record's probe) and ``run_dir``; its metrics come from ``result.metrics``."""
     from jaxslosh import __version__
     from jaxslosh.scene import scene_to_toml
 
@@ -436,15 +438,11 @@ def write_calibration(path: Path, result, scene, record, window, settings: dict,
         t_rec, eta_rec = record
         f.create_dataset("record/time", data=np.asarray(t_rec, float))
         f.create_dataset("record/elevation", data=np.asarray(eta_rec, float))
-        probe = scene.record.probe if scene.record is not None else 0
-        for label, run_dir in (("before", before_dir), ("after", after_dir)):
-            if run_dir is None:
-                continue
-            res = load_results(run_dir)
+        for label, run in (runs or {}).items():
             g = f.create_group(label)
-            g.create_dataset("time", data=res.probe_time)
-            g.create_dataset("elevation", data=res.elevation[:, probe])
-            g.attrs["run_dir"] = str(run_dir)
+            g.create_dataset("time", data=np.asarray(run["time"], float))
+            g.create_dataset("elevation", data=np.asarray(run["elevation"], float))
+            g.attrs["run_dir"] = str(run["run_dir"])
             for k, v in result.metrics.get(label, {}).items():
                 g.attrs[k] = v
         f.attrs["status"] = "completed"
