@@ -45,7 +45,7 @@ def _measure(kind: str, dx: float, duration: float) -> dict:
     from jaxslosh.records import load_record, resolve_record
 
     scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": dx, "run.duration": duration})
-    sim = make_simulation(scene)
+    sim = make_simulation(scene, energy_budget=False)   # as the misfit: no energy budget
     n_out = sim.n_outputs
     times = np.arange(n_out + 1) * scene.run.output_interval
     t_rec, eta_rec = load_record(resolve_record(scene.record.file, scene.source))

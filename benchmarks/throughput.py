@@ -83,7 +83,7 @@ def measure(dx: float, warmup: float, duration: float, dtype: str, numba: bool) 
     scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": dx, "numerics.dtype": dtype,
                                          "run.duration": warmup + duration,
                                          "run.snapshot_interval": 0.0})
-    sim = make_simulation(scene)
+    sim = make_simulation(scene, energy_budget=False)   # the step the numba reference does
     system = sim.system
     params = system.params
     state, nbrs = system.init(params)

@@ -68,7 +68,9 @@ __version__ = "0.2.0"
 # after it (``jaxslosh sweep --distributed``).
 _API = {
     "Scene": "scene", "SceneError": "scene", "load_scene": "scene", "scene_from_dict": "scene",
-    "SimulationError": "driver", "run": "driver", "make_simulation": "driver",
+    "scene_from_toml": "scene",
+    "SimulationError": "driver", "run": "driver", "resume": "driver",
+    "make_simulation": "driver", "load_checkpoint": "checkpoint",
     "Results": "io", "SweepResults": "io", "load_results": "io",
     "SweepError": "batch", "sweep": "batch",
     "calibrate": "calibration", "CalibrationError": "calibration",

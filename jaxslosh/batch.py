@@ -46,9 +46,11 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from jaxslosh.driver import (
+    MAX_NEIGHBOR_GROWTH,
     Simulation,
     _grown,
     _health_failure,
+    clumping_message,
     make_simulation,
     snapshot_every,
 )
@@ -206,7 +208,7 @@ def make_batch(cases: list[SweepCase], simulation: Simulation | None = None) -> 
         raise ValueError("make_batch: cases differ in more than traced values; group them "
                          "with group_cases first")
     first = cases[0].scene
-    sim = make_simulation(first) if simulation is None else simulation
+    sim = make_simulation(first, energy_budget=False) if simulation is None else simulation
     dtype = sim.system.dtype
     params = _stack([make_params(c.scene, dtype) for c in cases])
     params = dataclasses.replace(params, balsara=first.numerics.balsara)
@@ -401,7 +403,8 @@ def _run_modal_cases(cases: list[SweepCase], writer: SweepWriter, progress: bool
 def _run_group(group: list[SweepCase], g: int, writer: SweepWriter, progress: bool,
                batch_size: int | None, devices, neighbor_capacity, width) -> list:
     devices = list(jax.devices()) if devices is None else list(devices)
-    sim = make_simulation(group[0].scene)     # shared by every call of the group
+    # shared by every call of the group; sweeps keep no energy budget (single runs do)
+    sim = make_simulation(group[0].scene, energy_budget=False)
     width, per_call = batch_layout(sim, len(group), devices, width, batch_size)
     if progress:
         print(f"group {g}: {len(group)} cases on {len(devices)} device(s), {width} per device "
@@ -459,6 +462,7 @@ def _run_batch(cases: list[SweepCase], sim: Simulation, g: int, writer: SweepWri
     while np.any(_fetch(nbrs.did_buffer_overflow)):
         nbrs = allocate(start_pos, _grown(nbrs))
         reallocations += 1
+    base_capacity = int(nbrs.max_occupancy)
     states = jax.jit(batch.init)(nbrs, *inputs, _place(batch.initial_velocity, sharding))
     elev, pres, health = _fetch(jax.jit(batch.measure)(states, *inputs))
     _write(writer, index, 0, elev[None], pres[None], {k: health[k][None] for k in HEALTH_SERIES},
@@ -475,12 +479,27 @@ def _run_batch(cases: list[SweepCase], sim: Simulation, g: int, writer: SweepWri
     while done < n_outputs:
         n = min(per_chunk, n_outputs - done)
         new_states, new_nbrs, meas = chunk_fn(states, nbrs, *inputs, n)
-        if np.any(_fetch(new_nbrs.did_buffer_overflow)):
-            nbrs = allocate(jax.vmap(sys.all_positions)(states.position), _grown(nbrs))
-            reallocations += 1
-            t_chunk = done * sys.steps_per_output * sys.dt
-            bar.write(f"neighbour list overflow at t = {t_chunk:.3f} s: reallocated the "
-                      f"batch with {nbrs.max_occupancy} slots, recomputing")
+        overflow = np.asarray(_fetch(new_nbrs.did_buffer_overflow)).reshape(-1) & active
+        if overflow.any():
+            step0 = done * sys.steps_per_output
+            if _grown(nbrs) <= MAX_NEIGHBOR_GROWTH * base_capacity:
+                nbrs = allocate(jax.vmap(sys.all_positions)(states.position), _grown(nbrs))
+                reallocations += 1
+                bar.write(f"neighbour list overflow at t = {step0 * sys.dt:.3f} s: "
+                          f"reallocated the batch with {nbrs.max_occupancy} slots, recomputing")
+                continue
+            # The cases that still overflow are clumping or blown up: they fail, the others
+            # recompute the chunk at the same capacity.
+            message = clumping_message(base_capacity, nbrs, step0, sys.dt,
+                                       step0 + n * sys.steps_per_output)
+            for k in np.flatnonzero(overflow):
+                writer.set_case_status(index[k], f"failed: {message}")
+                failures.append((index[k], cases[k].label, message))
+                bar.write(f"case {index[k]} ({cases[k].label}) failed: {message}")
+                active[k] = False
+            if not active.any():
+                break
+            states, nbrs = _heal_dead_slots(states, nbrs, active)
             continue
         elev, pres, health = _fetch(meas)     # (n, C, ...)
         steps = (done + np.arange(n) + 1) * sys.steps_per_output
@@ -499,11 +518,7 @@ def _run_batch(cases: list[SweepCase], sim: Simulation, g: int, writer: SweepWri
             states, nbrs = new_states, new_nbrs
             break
         _write(writer, index, done + 1, elev, pres, {k: health[k] for k in HEALTH_SERIES}, active)
-        src = int(np.flatnonzero(active)[0])
-        for k in np.flatnonzero(~active):   # keep dead slots healthy (output discarded)
-            new_states = _copy_case(new_states, int(k), src)
-            new_nbrs = _copy_case(new_nbrs, int(k), src)
-        states, nbrs = new_states, new_nbrs
+        states, nbrs = _heal_dead_slots(new_states, new_nbrs, active)
         done += n
         if done % snap_every == 0 or done == n_outputs:
             _snapshot(writer, index, sys, states, batch, done, n_real, active)
@@ -518,6 +533,16 @@ def _run_batch(cases: list[SweepCase], sim: Simulation, g: int, writer: SweepWri
                            neighbor_capacity=int(nbrs.max_occupancy),
                            neighbor_reallocations=reallocations)
     return failures
+
+
+def _heal_dead_slots(states, nbrs, active):
+    """Copy a healthy case into every inactive slot (its output is discarded), so a failed
+    case cannot overflow or poison the shared rebuild test of the batch."""
+    src = int(np.flatnonzero(active)[0])
+    for k in np.flatnonzero(~active):
+        states = _copy_case(states, int(k), src)
+        nbrs = _copy_case(nbrs, int(k), src)
+    return states, nbrs
 
 
 def _write(writer, index, row, elev, pres, health, active):

@@ -248,8 +248,10 @@ def sph_misfit(scene: Scene, record_time, record_elevation, names: tuple[str, ..
     n_outputs = int(math.ceil(t1 / run.output_interval - 1e-9))
     # The scene's own duration where it covers the window, so that dt (which depends on the
     # largest frame acceleration over the run) is that of the forward runs before and after.
+    # No energy budget in the misfit: it is not differentiated, and would cost ~10 % a step.
     sim = make_simulation(scene if run.duration >= t1 else
-                          scene.replace(**{"run.duration": n_outputs * run.output_interval}))
+                          scene.replace(**{"run.duration": n_outputs * run.output_interval}),
+                          energy_budget=False)
     times = np.arange(n_outputs + 1) * run.output_interval
     t_rec, eta_rec = _window_points(np.asarray(record_time), np.asarray(record_elevation),
                                     window, times[-1])

@@ -2,6 +2,8 @@
 
     jaxslosh run CONFIG [--set k=v ...] [--out DIR]
         jaxslosh.run(jaxslosh.load_scene(CONFIG, {k: v, ...}), out=DIR)
+    jaxslosh run --resume DIR
+        jaxslosh.resume(DIR)
     jaxslosh sweep CONFIG [--set k=v ...] [--out DIR] [--batch-size N] [--devices N]
         jaxslosh.sweep(jaxslosh.load_scene(CONFIG, {k: v, ...}), out=DIR, batch_size=N,
                        devices=jax.devices()[:N])
@@ -42,14 +44,24 @@ import numpy as np
 __all__ = ["main"]
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a bad command line is one line on stderr (no usage block), status 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="jaxslosh", description="SPH sloshing in 2D tanks")
-    sub = p.add_subparsers(dest="command", required=True)
+    p = _Parser(prog="jaxslosh", description="SPH sloshing in 2D tanks")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     r = sub.add_parser("run", help="run a scene and write DIR/results.h5 and DIR/probes.png")
-    r.add_argument("config", help="scene TOML file (see configs/)")
+    r.add_argument("config", nargs="?", default=None, help="scene TOML file (see configs/)")
     r.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override a scene key (repeatable), e.g. --set numerics.dx=0.04")
     r.add_argument("--out", default=None, help="output folder (default runs/<name>/)")
+    r.add_argument("--resume", default=None, metavar="DIR",
+                   help="continue the killed or interrupted run in DIR from DIR/checkpoint.h5 "
+                        "(its own scene: give no CONFIG, --set or --out)")
     r.add_argument("--no-plot", action="store_true", help="do not write the PNG")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     sw = sub.add_parser("sweep", help="run the cases of a scene's [sweep] table as one batch")
@@ -236,37 +248,68 @@ def _check(args) -> int:
 
 
 def _run(args) -> int:
-    from jaxslosh.driver import SimulationError, run
+    from jaxslosh.driver import SimulationError, resume, run
     from jaxslosh.plot import plot_results
-    from jaxslosh.records import resolve_record
+    from jaxslosh.records import check_record
 
-    scene = _scene(args)
-    if scene.record is not None:
-        resolve_record(scene.record.file, scene.source)  # fail now, not after the run
-    if scene.sweep is not None:
-        print(f"{scene.name}: running the base scene; its [sweep] table of "
-              f"{scene.sweep.n_cases} cases runs with: jaxslosh sweep {args.config}")
-    out = Path(args.out) if args.out else Path("runs") / scene.name
-    try:
-        res = run(scene, out=out, progress=not args.quiet, plot=False)
-    except SimulationError as exc:
-        print(f"jaxslosh: run failed: {exc}\n  everything up to that point is in "
-              f"{out / 'results.h5'}", file=sys.stderr)
-        return 3
-    if res.attrs["model"] == "sph":
-        what = f"{res.attrs['n_fluid']} fluid particles, {res.attrs['steps']} steps"
+    if args.resume is not None:
+        if args.config is not None or args.set or args.out is not None:
+            return _fail("--resume DIR continues the run in DIR with its own scene; give no "
+                         "CONFIG, --set or --out with it", 2)
+        out = Path(args.resume)
+        try:
+            res = resume(out, progress=not args.quiet, plot=False)
+        except SimulationError as exc:
+            return _run_failed(exc, out)
+        except (ValueError, OSError) as exc:
+            return _fail(f"--resume {out}: {exc}", 2)
+        scene = None
     else:
-        what = f"{res.attrs['model']} modal theory, {res.attrs['n_modes']} odd modes"
-    if res.attrs.get("model_requested") == "auto" and args.quiet:
-        print(f"model = auto chose {res.attrs['model_reason']}")
-    print(f"wrote {res.path} ({what}, {res.attrs['wall_time_s']:.1f} s wall)")
+        if args.config is None:
+            return _fail("run: give a scene CONFIG (a TOML file, see configs/) or --resume DIR",
+                         2)
+        scene = _scene(args)
+        check_record(scene)   # a missing or malformed record fails now, not after the run
+        if scene.sweep is not None:
+            print(f"{scene.name}: running the base scene; its [sweep] table of "
+                  f"{scene.sweep.n_cases} cases runs with: jaxslosh sweep {args.config}")
+        out = Path(args.out) if args.out else Path("runs") / scene.name
+        try:
+            res = run(scene, out=out, progress=not args.quiet, plot=False)
+        except SimulationError as exc:
+            return _run_failed(exc, out)
+    a = res.attrs
+    if a["model"] == "sph":
+        what = f"{a['n_fluid']} fluid particles, {a['steps']} steps"
+    else:
+        what = f"{a['model']} modal theory, {a['n_modes']} odd modes"
+    if a.get("model_requested") == "auto" and args.quiet:
+        print(f"model = auto chose {a['model_reason']}")
+    print(f"wrote {res.path} ({what}, {a['wall_time_s']:.1f} s wall)")
+    if a["model"] == "sph" and "max_density_error" in a:
+        print(f"  health: max density error {a['max_density_error']:.2%}, max |v| / c0 "
+              f"{a['max_mach']:.3f}, particles lost {a['max_particles_lost']} (at most at "
+              f"once), outside the wall lines {a['max_particles_outside']}")
+        for (x, z), p, t in zip(res.sensor_position, a.get("peak_pressure", []),
+                                a.get("peak_pressure_time", []), strict=False):
+            print(f"  sensor [{x:g}, {z:g}] m: peak {p:.1f} Pa at t = {t:.4f} s (every step)")
+        if "energy_tank_work" in a:
+            print(f"  energy: tank work {a['energy_tank_work']:.4g} J/m, dissipated "
+                  f"{a['energy_dissipation']:.4g} J/m, budget residual at most "
+                  f"{a['energy_max_abs_residual']:.3g} J/m")
     if not args.no_plot:
         png, metrics = plot_results(out)
         print(f"wrote {png}")
-        if metrics:
+        if metrics and scene is not None and scene.record is not None:
             print(f"probe {scene.record.probe}: RMS error {metrics['rms']:.4f} m, "
                   f"correlation {metrics['correlation']:.3f} against {scene.record.file}")
     return 0
+
+
+def _run_failed(exc, out: Path) -> int:
+    print(f"jaxslosh: run failed: {exc}\n  everything up to that point is in "
+          f"{out / 'results.h5'}", file=sys.stderr)
+    return 3
 
 
 def _calibrate(args) -> int:

@@ -23,7 +23,8 @@ from jaxslosh.kernels import kernel_gradient_factor
 
 __all__ = ["SPHParams", "PairGeometry", "pair_geometry", "pressure_from_density",
            "density_from_pressure", "sound_speed_at", "velocity_gradients", "continuity_rate",
-           "momentum_rate", "balsara_switch"]
+           "momentum_rate", "momentum_coefficients", "pair_sum",
+           "balsara_switch"]
 
 GAMMA = 7.0  # Tait exponent, eq. (16)
 
@@ -121,15 +122,16 @@ def continuity_rate(pairs: PairGeometry, m_j):
     return jnp.sum(m_j * pairs.grad_factor * pairs.v_dot_r, axis=1)
 
 
-def momentum_rate(pairs: PairGeometry, rho_i, p_i, switch_i, rho_j, p_j, m_j, switch_j,
-                  params: SPHParams):
-    """Pressure + artificial-viscosity acceleration of rows i (m/s^2), eqs. (8)-(9).
+def momentum_coefficients(pairs: PairGeometry, rho_i, p_i, switch_i, rho_j, p_j, m_j,
+                          switch_j, params: SPHParams):
+    """The pair coefficients of eq. (8), split into pressure and artificial viscosity (9):
+    (m_j (p_i / rho_i^2 + p_j / rho_j^2), m_j Pi_ij), each (R, K) in m^4/s^2 (2D masses in
+    kg/m), so that dv_i/dt = -sum_j (pressure + viscous)_ij F_ij r_ij.
 
-    dv_i/dt = -sum_j m_j (p_i / rho_i^2 + p_j / rho_j^2 + Pi_ij) grad_i W_ij, with Monaghan's
-    Pi_ij on approaching pairs only (PHYSICS_NOTES s.1): mu_ij = h v_ij . r_ij / (r^2 + 0.01 h^2)
-    <= 0, Pi_ij = (-alpha c_ij mu_ij + beta mu_ij^2) / rho_ij >= 0, optionally scaled by the mean
-    Balsara factor of the pair (``switch_*``; ignored when params.balsara is False). ``*_i`` are
-    (R,), ``*_j`` (R, K). The body force is added by the caller.
+    Monaghan's Pi_ij acts on approaching pairs only (PHYSICS_NOTES s.1): mu_ij =
+    h v_ij . r_ij / (r^2 + 0.01 h^2) <= 0, Pi_ij = (-alpha c_ij mu_ij + beta mu_ij^2) / rho_ij
+    >= 0, optionally scaled by the mean Balsara factor of the pair (``switch_*``; ignored when
+    params.balsara is False). ``*_i`` are (R,), ``*_j`` (R, K).
     """
     h = params.h
     mu = h * jnp.minimum(pairs.v_dot_r, 0.0) / (pairs.r2 + 0.01 * h * h)
@@ -138,8 +140,23 @@ def momentum_rate(pairs: PairGeometry, rho_i, p_i, switch_i, rho_j, p_j, m_j, sw
     visc = (-params.alpha * c_ij * mu + params.beta * mu * mu) / rho_ij
     if params.balsara:
         visc = visc * 0.5 * (switch_i[:, None] + switch_j)
-    coeff = m_j * (p_i[:, None] / rho_i[:, None] ** 2 + p_j / rho_j**2 + visc)
+    return m_j * (p_i[:, None] / rho_i[:, None] ** 2 + p_j / rho_j**2), m_j * visc
+
+
+def pair_sum(coeff, pairs: PairGeometry):
+    """-sum_j coeff_ij F_ij r_ij (R, 2): the acceleration of pair coefficients (m/s^2)."""
     return -jnp.sum((coeff * pairs.grad_factor)[..., None] * pairs.dr, axis=1)
+
+
+def momentum_rate(pairs: PairGeometry, rho_i, p_i, switch_i, rho_j, p_j, m_j, switch_j,
+                  params: SPHParams):
+    """Pressure + artificial-viscosity acceleration of rows i (m/s^2), eqs. (8)-(9):
+    dv_i/dt = -sum_j m_j (p_i / rho_i^2 + p_j / rho_j^2 + Pi_ij) grad_i W_ij, with Pi_ij as in
+    :func:`momentum_coefficients`. The body force is added by the caller.
+    """
+    pressure, viscous = momentum_coefficients(pairs, rho_i, p_i, switch_i, rho_j, p_j, m_j,
+                                              switch_j, params)
+    return pair_sum(pressure + viscous, pairs)
 
 
 def balsara_switch(div, curl, c, h):

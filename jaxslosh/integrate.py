@@ -40,13 +40,15 @@ import numpy as np
 
 from jaxslosh import particles
 from jaxslosh.boundaries import sensor_pressure
+from jaxslosh.energy import EnergyTally, power_terms
 from jaxslosh.forces import (
     SPHParams,
     balsara_switch,
     continuity_rate,
     density_from_pressure,
-    momentum_rate,
+    momentum_coefficients,
     pair_geometry,
+    pair_sum,
     pressure_from_density,
     sound_speed_at,
     velocity_gradients,
@@ -72,6 +74,7 @@ class SPHState:
     acceleration: jax.Array   # (Nf, 2) m/s^2, at the current step
     density_rate: jax.Array   # (Nf,) kg/m^3/s, at the current step
     step: jax.Array           # () int32
+    energy: EnergyTally | None = None   # the energy budget's integrals (None: not kept)
 
 
 def _reference_speed(scene: Scene) -> float:
@@ -123,6 +126,7 @@ class SPHSystem:
     wall_position: jax.Array       # (Nw, 2)
     wall_volume: float             # m^2 per wall particle (per m of breadth)
     neighbors: NeighborSearch = field(repr=False)
+    energy_budget: bool = False    # keep the energy budget (jaxslosh.energy) in the state
 
     @property
     def n_fluid(self) -> int:
@@ -183,11 +187,13 @@ class SPHSystem:
         return continuity_rate(geometry, self._continuity_masses(density, j))
 
     def acceleration(self, params: SPHParams, position, velocity, density, step, idx,
-                     motion: Motion | None = None, pairs=None):
+                     motion: Motion | None = None, pairs=None, parts: bool = False):
         """dv/dt (Nf, 2) of the fluid particles: eq. (8) with (9), walls by eq. (17), plus the
         tank-frame body force (14)-(15). A wall particle's mass is rho_w V_w, so that its
         pressure term m_w p_w / rho_w^2 = V_w p_w / rho_w matches that of a fluid particle.
-        ``pairs`` as in :meth:`density_rate`."""
+        ``pairs`` as in :meth:`density_rate`. With ``parts`` (static) also the pair
+        accelerations split for the energy budget: (dv/dt, (pressure, viscous, wall)), each
+        (Nf, 2) m/s^2, wall = the wall pairs' pressure + viscous share."""
         motion = self.motion if motion is None else motion
         nf, nw = self.n_fluid, self.n_wall
         j, mask, geometry = (self.fluid_pairs(params, position, velocity, idx) if pairs is None
@@ -208,8 +214,37 @@ class SPHSystem:
             sw_j = jnp.where(j >= nf, sw_f[:, None], sw_all[j])
         else:
             sw_f = sw_j = None
-        acc = momentum_rate(geometry, density, p_f, sw_f, rho_j, p_j, m_j, sw_j, params)
-        return acc + body_force(motion, self.time_of(step), position, velocity)
+        pressure, viscous = momentum_coefficients(geometry, density, p_f, sw_f, rho_j, p_j, m_j,
+                                                  sw_j, params)
+        pair_acc = pair_sum(pressure + viscous, geometry)
+        acc = pair_acc + body_force(motion, self.time_of(step), position, velocity)
+        if not parts:
+            return acc
+        # Dissipation rate D = -sum_i m_i v_i . a_i^viscous (W/m). With m_i (m_j Pi_ij)
+        # symmetric in i, j, each fluid pair enters twice with half its power
+        # m_i m_j Pi_ij F_ij v_ij . r_ij; a wall pair (v_w = 0) once, with v_i . r_iw.
+        share = jnp.where(j >= nf, 1.0, 0.5)
+        dissipation = jnp.sum(self.fluid_mass[:, None] * share * viscous * geometry.grad_factor
+                              * geometry.v_dot_r)
+        return acc, (pair_acc, dissipation)
+
+    def _power(self, motion, step, position, velocity, parts):
+        """The energy budget's powers (W/m) at a step, from the pair accelerations
+        (pressure + viscous, fluid and wall pairs) and the dissipation of :meth:`acceleration`
+        (``parts``) and the velocities the forces were evaluated with. Fluid-fluid pair forces
+        are antisymmetric and central, so they add nothing to the total force nor to its
+        moment: the wall force on the liquid is sum_i m_i a_i^pairs, its moment
+        sum_i m_i (r_i - c) x a_i^pairs, in O(N) without a second pass over the pairs."""
+        motion = self.motion if motion is None else motion
+        pair_acc, dissipation = parts
+        m = self.fluid_mass[:, None]
+        wall_force = jnp.sum(m * pair_acc, axis=0)                            # N/m
+        arm = position - jnp.asarray(motion.center, position.dtype)
+        moment = jnp.sum(m[:, 0] * (arm[:, 0] * pair_acc[:, 1] - arm[:, 1] * pair_acc[:, 0]))
+        # sum_i m_i v_i . a_i^pairs = pressure power - dissipation
+        pressure_power = jnp.sum(m * velocity * pair_acc) + dissipation
+        return power_terms(motion, self.time_of(step), wall_force, moment, pressure_power,
+                           dissipation)
 
     def time_of(self, step):
         """Time (s) of a step count, in the working dtype."""
@@ -229,9 +264,15 @@ class SPHSystem:
         drho = self.density_rate(params, self.initial_position, velocity,
                                  self.initial_density, nbrs.idx)
         acc = self.acceleration(params, self.initial_position, velocity,
-                                self.initial_density, step0, nbrs.idx, motion)
+                                self.initial_density, step0, nbrs.idx, motion,
+                                parts=self.energy_budget)
+        energy = None
+        if self.energy_budget:
+            acc, parts = acc
+            energy = EnergyTally.start(self._power(motion, step0, self.initial_position,
+                                                   velocity, parts))
         state = SPHState(self.initial_position, velocity, self.initial_density,
-                         acc, drho, step0)
+                         acc, drho, step0, energy)
         return state, nbrs
 
     def drift(self, state: SPHState):
@@ -250,8 +291,13 @@ class SPHSystem:
         drho = self.density_rate(params, position, v_half, state.density, nbrs.idx, pairs)
         density = state.density + dt * drho                              # drift (density)
         acc = self.acceleration(params, position, v_half, density, step, nbrs.idx, motion,
-                                pairs)
-        return SPHState(position, v_half + 0.5 * dt * acc, density, acc, drho, step)  # kick
+                                pairs, parts=self.energy_budget)
+        if not self.energy_budget:
+            return SPHState(position, v_half + 0.5 * dt * acc, density, acc, drho, step)  # kick
+        acc, parts = acc
+        velocity = v_half + 0.5 * dt * acc                               # kick
+        energy = state.energy.advance(self._power(motion, step, position, velocity, parts), dt)
+        return SPHState(position, velocity, density, acc, drho, step, energy)
 
     def step(self, state: SPHState, nbrs, params: SPHParams, motion: Motion | None = None):
         """One kick-drift-kick step (module docstring). Pure: (state, nbrs) -> (state, nbrs).
@@ -269,8 +315,9 @@ def make_params(scene: Scene, dtype) -> SPHParams:
                      beta=a(scene.numerics.beta), balsara=scene.numerics.balsara)
 
 
-def make_system(scene: Scene) -> SPHSystem:
-    """Build the particle system of a (validated) scene."""
+def make_system(scene: Scene, energy_budget: bool | None = None) -> SPHSystem:
+    """Build the particle system of a (validated) scene. ``energy_budget`` (default: the
+    scene's run.energy_budget) keeps the integrals of :mod:`jaxslosh.energy` in the state."""
     dtype = jnp.dtype(scene.numerics.dtype)
     params = make_params(scene, dtype)
     fluid = particles.initial_fluid(scene)
@@ -291,4 +338,5 @@ def make_system(scene: Scene) -> SPHSystem:
         fluid_mass=arr(fluid.mass), initial_position=arr(fluid.position),
         initial_velocity=arr(fluid.velocity), initial_density=arr(fluid.density),
         wall_position=arr(walls), wall_volume=float(np.prod(fluid.spacing)),
-        neighbors=search)
+        neighbors=search,
+        energy_budget=scene.run.energy_budget if energy_budget is None else energy_budget)

@@ -12,12 +12,21 @@ Layout (SI units; T output times, P probes, S sensors, Nf fluid and Nw wall part
     sensors/position  (S, 2)   m, tank frame
     sensors/pressure  (T, S)   Pa (gauge)
     walls/position    (Nw, 2)  m, tank frame
+    sensors/peak_pressure (T, S)  Pa, highest reading over every step of the interval
+    sensors/peak_time (T, S)   s, when (SPH with sensors.peak_every_step)
     health/time       (T,)     s
     health/max_density_error (T,)  max |rho / rho0 - 1|
-    health/max_speed  (T,)     m/s, tank frame
-    health/particles_outside (T,)  fluid particles outside the tank walls
+    health/max_speed  (T,)     m/s, tank frame;  health/max_mach (T,)  max |v| / c0
+    health/particles_outside (T,)  fluid particles across a wall line
+    health/particles_lost (T,) fluid particles through a wall (past the first wall-particle
+                               layer) or out of the computational domain
+    health/finite     (T,)     1 if every position, velocity and density is finite
     health/rebuilds   (T,)     neighbour-list rebuilds in the interval ending at that time
                                (SPH only: the modal models write no health group)
+    energy/<name>     (T,)     J/m, the energy budget of jaxslosh.energy (SPH with
+                               run.energy_budget): kinetic, potential, compression,
+                               tank_work, dissipation, pressure_work, residual,
+                               integration_error
     snapshots/<k>/    position (Nf, 2) m, velocity (Nf, 2) m/s, density (Nf,) kg/m^3,
                       pressure (Nf,) Pa; attrs time (s), step
     xdmf/vertices     (Nf, 1) particle indices (the Polyvertex topology of results.xdmf)
@@ -27,6 +36,7 @@ results.xdmf beside it references the snapshots for ParaView (:mod:`jaxslosh.xdm
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -38,7 +48,8 @@ __all__ = ["ResultsWriter", "Results", "SweepWriter", "SweepResults", "load_resu
            "load_if_complete", "HEALTH_SERIES", "write_calibration", "load_calibration"]
 
 # The health series every SPH run (and every case of a sweep) writes, one value per output.
-HEALTH_SERIES = ("max_density_error", "max_speed", "particles_outside", "rebuilds")
+HEALTH_SERIES = ("max_density_error", "max_speed", "max_mach", "particles_outside",
+                 "particles_lost", "finite", "rebuilds")
 
 
 class _H5Writer:
@@ -60,10 +71,15 @@ class _H5Writer:
 
 class ResultsWriter(_H5Writer):
     """Appends output rows to results.h5 and flushes after each chunk, so a crash or a kill
-    keeps everything written before it."""
+    keeps everything written before it.
+
+    ``series`` maps each time series ("group/name") to the shape of one row (``()`` for a
+    scalar); every group gets its own ``group/time``. Default: probe elevations and sensor
+    pressures.
+    """
 
     def __init__(self, path: Path, attrs: dict[str, Any], probe_x, sensor_positions,
-                 wall_positions, groups: tuple[str, ...] = ("probes", "sensors", "health")):
+                 wall_positions, series: dict[str, tuple[int, ...]] | None = None):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.file = h5py.File(self.path, "w")
@@ -76,17 +92,41 @@ class ResultsWriter(_H5Writer):
         f.create_dataset("probes/x", data=np.asarray(probe_x, float).reshape(p))
         f.create_dataset("sensors/position", data=np.asarray(sensor_positions, float).reshape(s, 2))
         f.create_dataset("walls/position", data=np.asarray(wall_positions, float))
-        self.groups = groups
-        for group in groups:
+        if series is None:
+            series = {"probes/elevation": (p,), "sensors/pressure": (s,)}
+        self.groups = tuple(dict.fromkeys(key.split("/")[0] for key in series))
+        for group in self.groups:
             f.create_dataset(f"{group}/time", shape=(0,), maxshape=(None,), dtype="f8")
-        f.create_dataset("probes/elevation", shape=(0, p), maxshape=(None, p), dtype="f8")
-        f.create_dataset("sensors/pressure", shape=(0, s), maxshape=(None, s), dtype="f8")
-        if "health" in groups:
-            for name in HEALTH_SERIES:
-                f.create_dataset(f"health/{name}", shape=(0,), maxshape=(None,), dtype="f8")
+        for key, row in series.items():
+            row = tuple(int(n) for n in row)
+            f.create_dataset(key, shape=(0,) + row, maxshape=(None,) + row, dtype="f8")
         f.create_group("snapshots")
         f.flush()
         self.n_snapshots = 0
+
+    @classmethod
+    def reopen(cls, path: Path, n_rows: int, n_snapshots: int) -> ResultsWriter:
+        """Continue a results.h5 from a checkpoint: every time series is cut back to its first
+        ``n_rows`` rows and snapshots from number ``n_snapshots`` on are removed (whatever was
+        written after the checkpoint is recomputed, so nothing appears twice)."""
+        self = cls.__new__(cls)
+        self.path = Path(path)
+        self.file = f = h5py.File(self.path, "r+")
+        self.groups = tuple(g for g in f if isinstance(f[g], h5py.Group) and "time" in f[g])
+        for group in self.groups:
+            for name, ds in f[group].items():
+                if ds.maxshape[0] is None:          # a time series
+                    if ds.shape[0] < n_rows:
+                        raise OSError(f"{path}: {group}/{name} has {ds.shape[0]} rows, the "
+                                      f"checkpoint {n_rows}")
+                    ds.resize(n_rows, axis=0)
+        for name in sorted(f["snapshots"]):
+            if int(name) >= n_snapshots:
+                del f["snapshots"][name]
+        self.n_snapshots = n_snapshots
+        f.attrs["status"] = "running"
+        f.flush()
+        return self
 
     def append(self, time, series: dict[str, np.ndarray]) -> None:
         """Append rows: ``series`` maps "group/name" to arrays with a leading time axis."""
@@ -140,6 +180,9 @@ class Results:
     wall_position: np.ndarray
     health: dict[str, np.ndarray]
     snapshot_times: np.ndarray
+    energy: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    peak_pressure: np.ndarray | None = None   # (T, S) Pa, every-step peak of each interval
+    peak_time: np.ndarray | None = None       # (T, S) s
 
     @property
     def status(self) -> str:
@@ -184,6 +227,9 @@ def load_results(path: str | Path) -> Results | SweepResults:
             return _load_sweep(path, f)
         attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
         health = {k: f["health"][k][()] for k in f["health"]} if "health" in f else {}
+        energy = {k: f["energy"][k][()] for k in f["energy"]} if "energy" in f else {}
+        peaks = [f[f"sensors/{k}"][()] if f"sensors/{k}" in f else None
+                 for k in ("peak_pressure", "peak_time")]
         snaps = sorted(f["snapshots"])
         snap_t = np.array([f["snapshots"][s].attrs["time"] for s in snaps])
         return Results(
@@ -192,7 +238,8 @@ def load_results(path: str | Path) -> Results | SweepResults:
             elevation=f["probes/elevation"][()],
             sensor_time=f["sensors/time"][()], sensor_position=f["sensors/position"][()],
             pressure=f["sensors/pressure"][()], wall_position=f["walls/position"][()],
-            health=health, snapshot_times=snap_t)
+            health=health, snapshot_times=snap_t, energy=energy, peak_pressure=peaks[0],
+            peak_time=peaks[1])
 
 
 # --------------------------------------------------------------------------------------------

@@ -294,8 +294,7 @@ def run_modal(scene: Scene, out: str | Path | None = None, progress: bool = True
     if choice is not None:
         attrs.update(model_requested="auto", model_reason=choice["reason"])
     writer = ResultsWriter(out / "results.h5", attrs, scene.probes.x,
-                           np.asarray(scene.sensors.positions).reshape(-1, 2), np.zeros((0, 2)),
-                           groups=("probes", "sensors"))
+                           np.asarray(scene.sensors.positions).reshape(-1, 2), np.zeros((0, 2)))
     writer.append(times, {"probes/elevation": elevation, "sensors/pressure": pressure})
     writer.close("completed")
     if progress:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["RecordError", "load_record", "resolve_record", "compare"]
+__all__ = ["RecordError", "load_record", "resolve_record", "check_record", "compare"]
 
 
 class RecordError(ValueError):
@@ -56,6 +56,19 @@ def load_record(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     t, inverse = np.unique(data[:, 0], return_inverse=True)
     eta = np.bincount(inverse, weights=data[:, 1]) / np.bincount(inverse)
     return t, eta
+
+
+def check_record(scene) -> None:
+    """Find and parse the scene's [record] file, if it has one, before any compute; a
+    missing or malformed file raises :class:`RecordError` naming record.file."""
+    if scene.record is None:
+        return
+    try:
+        load_record(resolve_record(scene.record.file, scene.source))
+    except RecordError as exc:
+        msg = str(exc)
+        raise RecordError(msg if msg.startswith("record.file") else f"record.file: {msg}"
+                          ) from None
 
 
 def compare(t_model, eta_model, t_record, eta_record, t_start: float = 0.0,

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 __all__ = [
+    "scene_from_toml",
     "SceneError",
     "Scene",
     "Tank",
@@ -180,6 +181,8 @@ class Sensors:
 
     positions: tuple[tuple[float, float], ...] = _f("points", [], doc="[[x, z], ...] on a "
                                                     "wall, the bottom or the ceiling", unit="m")
+    peak_every_step: bool = _f("bool", True, doc="SPH: read the sensors at every step and "
+                               "keep each output interval's peak (impacts)")
 
 
 @dataclass(frozen=True)
@@ -223,6 +226,11 @@ class RunControl:
                                 unit="s", lo=0, lo_open=True)
     snapshot_interval: float = _f("float", 0.0, doc="particle snapshot interval (0 = start "
                                   "and end only)", unit="s", lo=0)
+    checkpoint_interval: float | None = _f("float", None, doc="state checkpoint interval, a "
+                                           "whole multiple of output_interval (default: every "
+                                           "chunk, at most 1 s; 0 = none)", unit="s", lo=0)
+    energy_budget: bool = _f("bool", True, doc="SPH: integrate the energy budget (tank work, "
+                             "dissipation) at every step and write energy/ series")
 
 
 SWEEP_MODES = ("grid", "zip")
@@ -681,12 +689,13 @@ def _check_output(s: Scene) -> None:
     if abs(n_out - round(n_out)) > 1e-6 * n_out:
         raise _fail("run.duration", f"must be a whole number of run.output_interval = "
                     f"{run.output_interval:g} s (got {run.duration:g} s)")
-    if run.snapshot_interval:
-        k = run.snapshot_interval / run.output_interval
-        if abs(k - round(k)) > 1e-6 * k or round(k) < 1:
-            raise _fail("run.snapshot_interval", "must be 0 or a whole multiple of "
-                        f"run.output_interval = {run.output_interval:g} s "
-                        f"(got {run.snapshot_interval:g})")
+    for key in ("snapshot_interval", "checkpoint_interval"):
+        value = getattr(run, key)
+        if value:
+            k = value / run.output_interval
+            if abs(k - round(k)) > 1e-6 * k or round(k) < 1:
+                raise _fail(f"run.{key}", "must be 0 or a whole multiple of "
+                            f"run.output_interval = {run.output_interval:g} s (got {value:g})")
 
 
 def _check_numerics(s: Scene) -> None:
@@ -766,6 +775,15 @@ def parse_override(text: str) -> tuple[str, Any]:
     except tomllib.TOMLDecodeError:
         value = raw.strip()
     return key, value
+
+
+def scene_from_toml(text: str, source: str | None = None) -> Scene:
+    """A scene from TOML text (e.g. the resolved ``config_toml`` stored in results.h5)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"{source or 'scene'}: not valid TOML ({exc})") from None
+    return scene_from_dict(data, source=source)
 
 
 def load_scene(path: str | Path, overrides: dict[str, Any] | list[str] | None = None) -> Scene:

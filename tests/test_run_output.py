@@ -124,3 +124,33 @@ def test_blow_up_stops_with_step_time_and_cause_and_keeps_the_data(tmp_path):
     # Everything up to the failure was written, nothing after it.
     assert abs(res.probe_time[-1] - t_fail) < 1e-9 and len(res.probe_time) > 10
     assert np.all(np.isfinite(res.elevation))
+    # The message points to the last good checkpoint: a healthy state before the failure.
+    from jaxslosh.checkpoint import load_checkpoint
+
+    assert f"last good checkpoint is {tmp_path / 'checkpoint.h5'}" in str(e.value)
+    ckpt = load_checkpoint(tmp_path)
+    assert ckpt.time < t_fail
+    assert np.all(ckpt.series["health/max_density_error"] <= 0.2)
+    assert np.all(np.isfinite(ckpt.state["position"]))
+
+
+def test_runaway_neighbour_growth_stops_with_its_cause(tmp_path, monkeypatch):
+    """A list that must keep growing (clumping particles, or NaN positions piling into one
+    cell) stops the run instead of reallocating without bound. Forced here by allowing no
+    growth at all over the first capacity, with the capacity that overflows at t = 0.1 s."""
+    import jax.numpy as jnp
+
+    from jaxslosh import driver
+
+    scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": 0.05, "run.duration": 0.4,
+                                         "numerics.dtype": "float64"})
+    system = driver.make_simulation(scene).system
+    pos = system.all_positions(system.initial_position)
+    nbrs = system.neighbors.allocate(pos)
+    capacity = int(jnp.max(jnp.sum(nbrs.idx < pos.shape[0], axis=1)))
+    monkeypatch.setattr(driver, "MAX_NEIGHBOR_GROWTH", 1.0)
+    with pytest.raises(jaxslosh.SimulationError, match=r"step \d+, t = .*clumping") as e:
+        jaxslosh.run(scene, out=tmp_path, progress=False, plot=False,
+                     neighbor_capacity=capacity)
+    assert "last good checkpoint" in str(e.value)
+    assert load_results(tmp_path).status.startswith("failed: step")

@@ -9,7 +9,7 @@ import pytest
 from helpers import make_scene, make_scene_dict
 from jaxslosh.scene import SceneError, load_scene, scene_from_dict, scene_to_toml
 
-CONFIGS = sorted((Path(__file__).parents[1] / "configs").glob("*.toml"))
+CONFIGS = sorted((Path(__file__).parents[1] / "configs").rglob("*.toml"))
 
 BAD = [
     # (change, field named in the message)

@@ -1,0 +1,144 @@
+"""The energy budget of an SPH run: what the moving tank puts into the liquid, where it goes.
+
+All energies are per metre of tank breadth (J/m), powers in W/m. The budget is kept in the
+inertial (earth) frame, where it closes without fictitious forces. A tank-fixed point r is at
+X = x_s e_x + c + R(theta) (r - c) (:mod:`jaxslosh.motion`), so a fluid particle with
+tank-frame velocity v has the inertial velocity and height
+
+    U = xd_s e_x + R(theta) [v + thetad (-(z - c_z), x - c_x)]
+    Z = c_z + sin(theta) (x - c_x) + cos(theta) (z - c_z)
+
+Every SPH pair force (pressure, eq. 8, and artificial viscosity, eq. 9) acts along r_ij, and
+the fluid-fluid ones are antisymmetric, so with F_iw the force of wall particle w on fluid
+particle i the semi-discrete equations give exactly
+
+    d/dt (KE + PE) = P_tank + P_pressure - D,
+    KE = sum_i m_i |U_i|^2 / 2,  PE = sum_i m_i g Z_i,
+    P_tank = sum_{i,w} F_iw . U_w = xd_s [R F_wall]_x + thetad M_wall          (tank power)
+    P_pressure = sum_i m_i v_i . a_i^pressure,   D = -sum_i m_i v_i . a_i^viscous >= 0
+
+with F_wall = sum_i m_i a_i^wall the total wall force on the liquid (tank frame) and
+M_wall = sum_i m_i (r_i - c) x a_i^wall its moment about the rotation centre (central pair
+forces: the moment arm of the wall particle equals that of the fluid particle). The work of
+the pressure forces between fluid particles is stored as compression energy,
+
+    EC = sum_i m_i e(rho_i),  e = int_rho0^rho p / rho'^2 drho'
+       = (B / rho0) [eps^2 / (1 + eps) + eps^2 (15 + 20 eps + 15 eps^2 + 6 eps^3 + eps^4) / 6]
+
+(Tait eq. 16, eps = rho / rho0 - 1, written without cancellation), while the pressure work
+against the fixed wall particles is not (the wall particles' pressure, eq. 17, is
+interpolated, not integrated): so
+
+    residual = (KE + PE + EC)(t) - (KE + PE + EC)(0) - W_tank + D(t)
+
+measures the boundary treatment's energy error plus the time integration's, and stays small
+against W_tank and KE in a healthy run. The time integration's alone is
+
+    integration_error = (KE + PE)(t) - (KE + PE)(0) - W_tank - W_pressure + D(t),
+
+zero for the semi-discrete equations (the first identity above), so it isolates the leap-frog
+error; residual - integration_error = EC(t) - EC(0) + W_pressure is the energy exchanged with
+the wall-particle model. W_tank, W_pressure and D are integrated at every step (trapezoidal
+rule); the energies are evaluated at the output times.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+
+from jaxslosh.forces import SPHParams
+from jaxslosh.motion import Motion
+
+__all__ = ["EnergyTally", "PowerTerms", "ENERGY_SERIES", "power_terms", "energies",
+           "compression_energy"]
+
+# The series a run with an energy budget writes under energy/ in results.h5 (J/m).
+ENERGY_SERIES = ("kinetic", "potential", "compression", "tank_work", "dissipation",
+                 "pressure_work", "residual", "integration_error")
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class PowerTerms:
+    """Powers at one step (W/m): tank on liquid, pressure forces, viscous dissipation (>= 0)."""
+
+    tank: jax.Array
+    pressure: jax.Array
+    dissipation: jax.Array
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class EnergyTally:
+    """Time integrals since t = 0 (J/m) and the powers at the current step (for the
+    trapezoidal rule). Part of the :class:`~jaxslosh.integrate.SPHState` of a run that keeps
+    an energy budget."""
+
+    power: PowerTerms
+    tank_work: jax.Array
+    pressure_work: jax.Array
+    dissipation: jax.Array
+
+    @staticmethod
+    def start(power: PowerTerms) -> EnergyTally:
+        zero = jnp.zeros_like(power.tank)
+        return EnergyTally(power, zero, zero, zero)
+
+    def advance(self, power: PowerTerms, dt) -> EnergyTally:
+        """Add one step of length dt (s) by the trapezoidal rule."""
+        half = 0.5 * dt
+        return EnergyTally(
+            power,
+            self.tank_work + half * (self.power.tank + power.tank),
+            self.pressure_work + half * (self.power.pressure + power.pressure),
+            self.dissipation + half * (self.power.dissipation + power.dissipation))
+
+
+def _pitch_state(motion: Motion, t):
+    if motion.pitch is None:
+        zero = jnp.zeros_like(t)
+        return zero, zero
+    theta, rate, _ = motion.pitch_kinematics(t)
+    return theta, rate
+
+
+def power_terms(motion: Motion, t, wall_force, wall_moment, pressure_power,
+                dissipation) -> PowerTerms:
+    """The powers (W/m) at time t (s): the tank's, xd_s [R F_wall]_x + thetad M_wall, from the
+    total wall force on the liquid ``wall_force`` (2,) N/m and its moment about the rotation
+    centre ``wall_moment`` (N m/m), both in the tank frame; the pressure power and the
+    dissipation rate as given."""
+    _, surge_velocity, _ = motion.surge_kinematics(t)
+    theta, rate = _pitch_state(motion, t)
+    wall_force_x = jnp.cos(theta) * wall_force[0] - jnp.sin(theta) * wall_force[1]
+    return PowerTerms(tank=surge_velocity * wall_force_x + rate * wall_moment,
+                      pressure=pressure_power, dissipation=dissipation)
+
+
+def compression_energy(density, mass, params: SPHParams):
+    """EC = sum_i m_i e(rho_i) (J/m), the Tait internal energy (module docstring)."""
+    eps = density / params.rho0 - 1.0
+    e2 = eps * eps
+    poly = 15.0 + eps * (20.0 + eps * (15.0 + eps * (6.0 + eps)))
+    e = params.tait_b / params.rho0 * (e2 / (1.0 + eps) + e2 * poly / 6.0)
+    return jnp.sum(mass * e)
+
+
+def energies(motion: Motion, t, position, velocity, density, mass, params: SPHParams):
+    """(kinetic, potential, compression) energies (J/m) at time t, inertial frame."""
+    _, surge_velocity, _ = motion.surge_kinematics(t)
+    theta, rate = _pitch_state(motion, t)
+    cos, sin = jnp.cos(theta), jnp.sin(theta)
+    arm = position - jnp.asarray(motion.center, position.dtype)
+    # tank-frame velocity plus the rotation's, then rotated into the inertial frame
+    ux = velocity[:, 0] - rate * arm[:, 1]
+    uz = velocity[:, 1] + rate * arm[:, 0]
+    inertial_x = surge_velocity + cos * ux - sin * uz
+    inertial_z = sin * ux + cos * uz
+    height = motion.center[1] + sin * arm[:, 0] + cos * arm[:, 1]
+    kinetic = 0.5 * jnp.sum(mass * (inertial_x**2 + inertial_z**2))
+    potential = motion.gravity * jnp.sum(mass * height)
+    return kinetic, potential, compression_energy(density, mass, params)
