@@ -248,9 +248,15 @@ def _check(args) -> int:
 
 
 def _run(args) -> int:
+    # The scene and its record are checked before the simulation code (jax-md, the plots)
+    # is imported, so that bad input is rejected in a few seconds.
+    from jaxslosh.records import check_record
+
+    if args.config is not None and args.resume is None:
+        scene = _scene(args)
+        check_record(scene)   # a missing or malformed record fails now, not after the run
     from jaxslosh.driver import SimulationError, resume, run
     from jaxslosh.plot import plot_results
-    from jaxslosh.records import check_record
 
     if args.resume is not None:
         if args.config is not None or args.set or args.out is not None:
@@ -268,8 +274,6 @@ def _run(args) -> int:
         if args.config is None:
             return _fail("run: give a scene CONFIG (a TOML file, see configs/) or --resume DIR",
                          2)
-        scene = _scene(args)
-        check_record(scene)   # a missing or malformed record fails now, not after the run
         if scene.sweep is not None:
             print(f"{scene.name}: running the base scene; its [sweep] table of "
                   f"{scene.sweep.n_cases} cases runs with: jaxslosh sweep {args.config}")

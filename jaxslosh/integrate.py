@@ -31,7 +31,6 @@ so that a whole number of steps fits each output interval.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import jax
@@ -53,14 +52,13 @@ from jaxslosh.forces import (
     sound_speed_at,
     velocity_gradients,
 )
-from jaxslosh.motion import Motion, body_force, make_motion, max_frame_acceleration
+from jaxslosh.motion import Motion, body_force, make_motion
 from jaxslosh.neighbors import NeighborSearch, make_neighbor_search
 from jaxslosh.scene import Scene
+from jaxslosh.timestep import STABLE_CFL, default_time_step, time_step_limit
 
-__all__ = ["SPHState", "SPHSystem", "make_system", "time_step_limit", "default_time_step"]
-
-STABLE_CFL = 0.5  # a fixed dt above 0.5 h / (c0 + v) is rejected as unstable
-
+__all__ = ["SPHState", "SPHSystem", "make_system", "time_step_limit", "default_time_step",
+           "STABLE_CFL"]
 
 @jax.tree_util.register_dataclass
 @dataclass(frozen=True)
@@ -75,37 +73,6 @@ class SPHState:
     density_rate: jax.Array   # (Nf,) kg/m^3/s, at the current step
     step: jax.Array           # () int32
     energy: EnergyTally | None = None   # the energy budget's integrals (None: not kept)
-
-
-def _reference_speed(scene: Scene) -> float:
-    return math.sqrt(scene.fluid.gravity * scene.fluid.depth)
-
-
-def _max_acceleration(scene: Scene) -> float:
-    motion = make_motion(scene)
-    extent = math.hypot(scene.tank.length, scene.tank.height)
-    return max_frame_acceleration(motion, scene.run.duration, extent)
-
-
-def time_step_limit(scene: Scene) -> float:
-    """The largest stable fixed dt (s): CFL 0.5 h / (c0 + sqrt(g d)) and 0.5 sqrt(h / a_max)."""
-    h, c0 = scene.smoothing_length, scene.sound_speed
-    cfl = STABLE_CFL * h / (c0 + _reference_speed(scene))
-    force = STABLE_CFL * math.sqrt(h / _max_acceleration(scene))
-    return min(cfl, force)
-
-
-def default_time_step(scene: Scene) -> float:
-    """dt (s) from numerics.cfl (or numerics.dt), fitted to a whole number of steps per output
-    interval."""
-    if scene.numerics.dt is not None:
-        dt = scene.numerics.dt
-    else:
-        h, c0, cfl = scene.smoothing_length, scene.sound_speed, scene.numerics.cfl
-        dt = min(cfl * h / (c0 + _reference_speed(scene)),
-                 cfl * math.sqrt(h / _max_acceleration(scene)))
-    n = math.ceil(scene.run.output_interval / dt - 1e-9)
-    return scene.run.output_interval / n
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,50 @@
+"""The time step of a scene, without building anything: the stability limits that scene
+validation checks a fixed ``numerics.dt`` against, and the dt a run uses (light: no particle
+or neighbour-list code, so bad input is rejected fast).
+
+The kick-drift-kick step of :mod:`jaxslosh.integrate` ran stably up to CFL 0.5 (measured on
+the Faltinsen scene), so dt is bounded by 0.5 h / (c0 + sqrt(g d)) and by the force condition
+0.5 sqrt(h / a_max), a_max the largest frame acceleration over the run.
+"""
+
+from __future__ import annotations
+
+import math
+
+from jaxslosh.motion import make_motion, max_frame_acceleration
+from jaxslosh.scene import Scene
+
+__all__ = ["STABLE_CFL", "time_step_limit", "default_time_step"]
+
+STABLE_CFL = 0.5  # a fixed dt above 0.5 h / (c0 + v) is rejected as unstable
+
+
+def _reference_speed(scene: Scene) -> float:
+    return math.sqrt(scene.fluid.gravity * scene.fluid.depth)
+
+
+def _max_acceleration(scene: Scene) -> float:
+    motion = make_motion(scene)
+    extent = math.hypot(scene.tank.length, scene.tank.height)
+    return max_frame_acceleration(motion, scene.run.duration, extent)
+
+
+def time_step_limit(scene: Scene) -> float:
+    """The largest stable fixed dt (s): CFL 0.5 h / (c0 + sqrt(g d)) and 0.5 sqrt(h / a_max)."""
+    h, c0 = scene.smoothing_length, scene.sound_speed
+    cfl = STABLE_CFL * h / (c0 + _reference_speed(scene))
+    force = STABLE_CFL * math.sqrt(h / _max_acceleration(scene))
+    return min(cfl, force)
+
+
+def default_time_step(scene: Scene) -> float:
+    """dt (s) from numerics.cfl (or numerics.dt), fitted to a whole number of steps per output
+    interval."""
+    if scene.numerics.dt is not None:
+        dt = scene.numerics.dt
+    else:
+        h, c0, cfl = scene.smoothing_length, scene.sound_speed, scene.numerics.cfl
+        dt = min(cfl * h / (c0 + _reference_speed(scene)),
+                 cfl * math.sqrt(h / _max_acceleration(scene)))
+    n = math.ceil(scene.run.output_interval / dt - 1e-9)
+    return scene.run.output_interval / n
