@@ -9,9 +9,11 @@ rebuild, best of 3 over 20 rebuilds):
 - ``fused_capacity_1.25``: the same with jax-md's default 1.25 x capacity instead of 1.1 x;
 - ``half_list``: each fluid-fluid pair once (i < j), both rows accumulated by scatter-add
   (``segment_sum``), fluid-wall pairs once from the fluid side;
-- ``rebuild_jax_md`` (adopted) and ``rebuild_cell_sort``: the same list (checked equal, as sets
-  per row) from jax-md's cell list and from a sort of the particles by cell with contiguous
-  3-cell runs per stencil row, for the fixed tank box.
+- ``rebuild_jax_md`` (the default on accelerators), ``rebuild_cell_sort`` and ``rebuild_cells``
+  (the default on CPU): the same list (checked equal, as sets per row) from jax-md's cell
+  list, from a sort of the particles by cell with contiguous 3-cell runs per stencil row in
+  XLA, and from the host cell list (numba, through ``jax.pure_callback``), for the fixed tank
+  box. Each is timed inside a jitted scan, as the step calls it.
 
     python benchmarks/step_variants.py [--dx 0.02 0.01] [--json docs/step_variants.json]
 """
@@ -19,6 +21,7 @@ rebuild, best of 3 over 20 rebuilds):
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import time
 from pathlib import Path
@@ -226,7 +229,9 @@ def measure(dx: float, warmup: float) -> list[dict]:
             return jax.lax.scan(body, jnp.zeros((), jnp.int32), jnp.arange(20.0))[0]
         return jax.jit(run)
 
-    jax_md = lambda x: (sy.neighbors.rebuild_fns.update(x, nbrs).idx, None)  # noqa: E731
+    search_md = dataclasses.replace(sy.neighbors, builder="jax-md")
+    search_cells = dataclasses.replace(sy.neighbors, builder="cells")
+    jax_md = lambda x: (search_md.rebuild_fns.update(x, nbrs).idx, None)  # noqa: E731
     rows.append(dict(variant="rebuild_jax_md", **base,
                      ms_per_rebuild=1e3 * _best(repeat(jax_md), qd) / 20))
     cid_runs = _runs_capacity(sy.neighbors, qd)
@@ -237,6 +242,12 @@ def measure(dx: float, warmup: float) -> list[dict]:
     rows.append(dict(variant="rebuild_cell_sort", **base, run_capacity=cid_runs,
                      same_list_as_jax_md=bool(same) and not bool(overflow),
                      ms_per_rebuild=1e3 * _best(repeat(build), qd) / 20))
+    cells = lambda x: (search_cells.rebuild(x - search_cells.offset, nbrs).idx, None)  # noqa: E731
+    idx_cells = jax.jit(cells)(qd)[0]
+    same = np.array_equal(np.sort(np.asarray(idx_cells), 1),
+                          np.sort(np.asarray(search_md.rebuild_fns.update(qd, nbrs).idx), 1))
+    rows.append(dict(variant="rebuild_cells", **base, same_list_as_jax_md=bool(same),
+                     ms_per_rebuild=1e3 * _best(repeat(cells), qd) / 20))
     return rows
 
 

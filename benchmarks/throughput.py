@@ -6,7 +6,8 @@ rest; by t = 1 s the free surface sloshes and particles move), then time ``--dur
 of that moving flow with jaxslosh (neighbour rebuilds included), then the same steps from the
 same state with numba (its cell list rebuilt at every step). One JSON line per code:
 
-    code, dx, particles, fluid, wall, steps, rebuilds, neighbor_slots, ms_per_step,
+    code, neighbors (builder), dx, particles, fluid, wall, steps, rebuilds, neighbor_slots,
+    ms_per_step,
     particle_steps_per_s, pair_interactions_per_s (fluid rows' pairs within 3h, from jaxslosh's
     list at the end of the window), wall_s_per_sim_s, est_wall_10s_s / est_wall_50s_s (steps
     of 10 s / 50 s of this scene at this rate), compile_s, peak_rss_mb, device
@@ -17,6 +18,7 @@ checked against jaxslosh's at the timed state (``rate_check``: largest relative 
     python benchmarks/throughput.py                          # dx = 0.02 and 0.01
     python benchmarks/throughput.py --dx 0.04 --duration 0.5 --no-numba
     python benchmarks/throughput.py --json docs/throughput.json
+    python benchmarks/throughput.py --neighbors cells jax-md     # both list builders
 
 Numba runs with OMP_WAIT_POLICY=PASSIVE unless set: with OpenMP's default spinning threads a
 second busy process on a 2-core machine slowed numba's step 20-fold (measured).
@@ -29,6 +31,7 @@ import os
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import platform  # noqa: E402
 import resource  # noqa: E402
 import time  # noqa: E402
@@ -79,11 +82,22 @@ def _advance(sim, chunk, state, nbrs, params, n_outputs):
     return state, nbrs, steps, rebuilds
 
 
-def measure(dx: float, warmup: float, duration: float, dtype: str, numba: bool) -> list[dict]:
+def _with_builder(sim, builder: str | None):
+    """The simulation with its neighbour lists built by ``builder`` (None: the default)."""
+    if builder is None:
+        return sim
+    system = sim.system
+    search = dataclasses.replace(system.neighbors, builder=builder)
+    return dataclasses.replace(sim, system=dataclasses.replace(system, neighbors=search))
+
+
+def measure(dx: float, warmup: float, duration: float, dtype: str, numba: bool,
+            builder: str | None = None) -> list[dict]:
     scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": dx, "numerics.dtype": dtype,
                                          "run.duration": warmup + duration,
                                          "run.snapshot_interval": 0.0})
-    sim = make_simulation(scene, energy_budget=False)   # the step the numba reference does
+    # energy_budget=False: the step the numba reference does
+    sim = _with_builder(make_simulation(scene, energy_budget=False), builder)
     system = sim.system
     params = system.params
     state, nbrs = system.init(params)
@@ -107,8 +121,9 @@ def measure(dx: float, warmup: float, duration: float, dtype: str, numba: bool) 
     pairs = int(jnp.sum(valid & (jnp.sum(dr * dr, -1) < (3 * scene.smoothing_length) ** 2)))
     n = system.n_fluid + system.n_wall
     steps_10 = 10.0 / system.dt
-    common = dict(dx=dx, dtype=dtype, particles=n, fluid=system.n_fluid, wall=system.n_wall,
-                  steps=steps, device=f"{jax.devices()[0].platform}: {_machine()}")
+    common = dict(neighbors=system.neighbors.builder, dx=dx, dtype=dtype, particles=n,
+                  fluid=system.n_fluid, wall=system.n_wall, steps=steps,
+                  device=f"{jax.devices()[0].platform}: {_machine()}")
 
     def row(code, wall_s, extra):
         ms = 1e3 * wall_s / steps
@@ -144,10 +159,14 @@ def main() -> None:
     p.add_argument("--duration", type=float, default=1.0, help="simulated seconds timed")
     p.add_argument("--dtype", default="float32", choices=["float32", "float64"])
     p.add_argument("--no-numba", action="store_true", help="jaxslosh only")
+    p.add_argument("--neighbors", nargs="+", choices=["cells", "jax-md"], default=[None],
+                   help="neighbour-list builders to time (default: the process default; "
+                        "numba runs with the first)")
     p.add_argument("--json", help="also write all rows to this JSON file")
     args = p.parse_args()
-    report((r for dx in args.dx
-            for r in measure(dx, args.warmup, args.duration, args.dtype, not args.no_numba)),
+    report((r for dx in args.dx for k, builder in enumerate(args.neighbors)
+            for r in measure(dx, args.warmup, args.duration, args.dtype,
+                             not args.no_numba and k == 0, builder)),
            args.json)
 
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from jaxslosh.forces import row_sums
 from jaxslosh.kernels import kernel_from_r2
 
 __all__ = ["lattice_spacing", "wall_particles", "sensor_pressure"]
@@ -69,7 +70,7 @@ def sensor_pressure(points, force, pos_j, rho_j, p_j, mask, h):
     r2 = jnp.where(mask, jnp.sum(dr * dr, axis=-1), 1e6)
     w = jnp.where(mask, kernel_from_r2(r2, h), 0.0)
     carried = p_j + rho_j * jnp.sum(force[:, None, :] * dr, axis=-1)
-    wsum = jnp.sum(w, axis=1)
+    wsum, wp = row_sums(w, w * carried)
     safe = jnp.where(wsum > 0, wsum, 1.0)
-    p = jnp.where(wsum > 0, jnp.sum(w * carried, axis=1) / safe, 0.0)
+    p = jnp.where(wsum > 0, wp / safe, 0.0)
     return jnp.maximum(p, 0.0), wsum

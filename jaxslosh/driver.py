@@ -138,26 +138,59 @@ class Simulation:
         return out
 
     def advance_output(self, state: SPHState, nbrs, params: SPHParams):
-        """Advance one output interval (a scan over steps; with :attr:`track_peaks` the
-        sensors are read at every step) and measure: (state, nbrs, rows)."""
+        """Advance one output interval and measure: (state, nbrs, rows). With
+        :attr:`track_peaks` the sensors are read at every step.
+
+        The steps are those of :meth:`SPHSystem.step` (the list is rebuilt at a step's drifted
+        positions when some particle has moved more than skin / 2), looped so that the list
+        is loop-invariant between rebuilds: an inner ``while_loop`` steps with a fixed list
+        until the next step needs a rebuild, then that step rebuilds it. (A ``lax.cond`` on
+        the list at every step made XLA copy the list at every step: +0.9 ms per step at
+        dx = 0.01.) Forward only; :mod:`jaxslosh.calibration` differentiates ``lax.scan``
+        over :meth:`SPHSystem.step`, which gives the same steps."""
+        sys = self.system
+        n = sys.steps_per_output
         n_sensors = self.sensor_points.shape[0]
-        lowest = jnp.full((n_sensors,), -jnp.inf, self.system.dtype)
 
-        def body(carry, _):
-            s, nb, count, peak, peak_step = carry
-            s2, nb2 = self.system.step(s, nb, params)
-            rebuilt = jnp.any(nb2.reference_position != nb.reference_position)
-            if self.track_peaks:
-                p = self.sensor_pressure(s2, params)
-                higher = p > peak
-                peak = jnp.where(higher, p, peak)
-                peak_step = jnp.where(higher, s2.step, peak_step)
-            return (s2, nb2, count + rebuilt.astype(jnp.int32), peak, peak_step), None
+        def record(s, peak, peak_step):
+            if not self.track_peaks:
+                return peak, peak_step
+            p = self.sensor_pressure(s, params)
+            higher = p > peak
+            return jnp.where(higher, p, peak), jnp.where(higher, s.step, peak_step)
 
-        init = (state, nbrs, jnp.zeros((), jnp.int32), lowest,
-                jnp.zeros((n_sensors,), jnp.int32))
-        (state, nbrs, rebuilds, peak, peak_step), _ = jax.lax.scan(
-            body, init, None, length=self.system.steps_per_output)
+        def stale(s, nb):
+            return sys.neighbors.needs_rebuild(sys.all_positions(sys.drift(s)[1]), nb)
+
+        def steps_with(nb, carry):
+            """Steps with the list ``nb`` until the interval ends or it goes stale."""
+            def go_on(c):
+                return (c[1] < n) & ~stale(c[0], nb)
+
+            def one(c):
+                s, k, peak, peak_step = c
+                v_half, position = sys.drift(s)
+                s = sys.complete(s, v_half, position, nb, params)
+                return (s, k + 1, *record(s, peak, peak_step))
+            return jax.lax.while_loop(go_on, one, carry)
+
+        def rebuild_step(c):
+            s, nb, k, rebuilds, peak, peak_step = c
+            v_half, position = sys.drift(s)
+            nb = sys.neighbors.rebuild(sys.all_positions(position), nb)
+            s = sys.complete(s, v_half, position, nb, params)
+            return (s, nb, k + 1, rebuilds + 1, *record(s, peak, peak_step))
+
+        def stretch(c):
+            s, nb, k, rebuilds, peak, peak_step = c
+            s, k, peak, peak_step = steps_with(nb, (s, k, peak, peak_step))
+            c = (s, nb, k, rebuilds, peak, peak_step)
+            return jax.lax.cond(k < n, rebuild_step, lambda c: c, c)
+
+        init = (state, nbrs, jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32),
+                jnp.full((n_sensors,), -jnp.inf, sys.dtype), jnp.zeros((n_sensors,), jnp.int32))
+        state, nbrs, _, rebuilds, peak, peak_step = jax.lax.while_loop(
+            lambda c: c[2] < n, stretch, init)
         return state, nbrs, self.rows(state, params, rebuilds, (peak, peak_step))
 
     def chunk(self, state: SPHState, nbrs, params: SPHParams, n_outputs: int | None = None):

@@ -108,9 +108,8 @@ def velocity_gradients(pairs: PairGeometry, rho_i, m_j):
     """
     mf = m_j * pairs.grad_factor
     v, dr = pairs.v_ij, pairs.dr
-    div = -jnp.sum(mf * pairs.v_dot_r, axis=1) / rho_i
-    curl = -jnp.sum(mf * (v[..., 0] * dr[..., 1] - v[..., 1] * dr[..., 0]), axis=1) / rho_i
-    return div, curl
+    div, curl = row_sums(mf * pairs.v_dot_r, mf * (v[..., 0] * dr[..., 1] - v[..., 1] * dr[..., 0]))
+    return -div / rho_i, -curl / rho_i
 
 
 def continuity_rate(pairs: PairGeometry, m_j):
@@ -143,9 +142,26 @@ def momentum_coefficients(pairs: PairGeometry, rho_i, p_i, switch_i, rho_j, p_j,
     return m_j * (p_i[:, None] / rho_i[:, None] ** 2 + p_j / rho_j**2), m_j * visc
 
 
-def pair_sum(coeff, pairs: PairGeometry):
-    """-sum_j coeff_ij F_ij r_ij (R, 2): the acceleration of pair coefficients (m/s^2)."""
-    return -jnp.sum((coeff * pairs.grad_factor)[..., None] * pairs.dr, axis=1)
+def row_sums(*terms):
+    """Row sums (over the neighbour slots, axis 1) of several (R, K) pair terms, as one variadic
+    reduction: one pass over the pairs, with the terms' producers fused into it. (Measured on
+    the paper's ceiling case at dx = 0.01, 2 CPU cores: the energy budget's dissipation as a
+    separate sum cost +13-30 % per step, XLA recomputing the viscous terms for it; in one
+    reduction with eq. (8)'s sums its cost is within the timing noise, and the two scalar
+    columns of eq. (8) are faster than the (R, K, 2) sum they replace.)"""
+    zero = tuple(jnp.zeros((), t.dtype) for t in terms)
+    return jax.lax.reduce(terms, zero, lambda a, b: tuple(x + y for x, y in zip(a, b,
+                                                                              strict=True)),
+                          (1,))
+
+
+def pair_sum(coeff, pairs: PairGeometry, *extra):
+    """-sum_j coeff_ij F_ij r_ij (R, 2): the acceleration of pair coefficients (m/s^2).
+    With ``extra`` (R, K) terms, returns (that, their row sums) from the same reduction."""
+    c = -coeff * pairs.grad_factor
+    ax, az, *more = row_sums(c * pairs.dr[..., 0], c * pairs.dr[..., 1], *extra)
+    acc = jnp.stack([ax, az], axis=-1)
+    return (acc, tuple(more)) if extra else acc
 
 
 def momentum_rate(pairs: PairGeometry, rho_i, p_i, switch_i, rho_j, p_j, m_j, switch_j,

@@ -183,16 +183,18 @@ class SPHSystem:
             sw_f = sw_j = None
         pressure, viscous = momentum_coefficients(geometry, density, p_f, sw_f, rho_j, p_j, m_j,
                                                   sw_j, params)
-        pair_acc = pair_sum(pressure + viscous, geometry)
-        acc = pair_acc + body_force(motion, self.time_of(step), position, velocity)
         if not parts:
-            return acc
+            return pair_sum(pressure + viscous, geometry) + body_force(
+                motion, self.time_of(step), position, velocity)
         # Dissipation rate D = -sum_i m_i v_i . a_i^viscous (W/m). With m_i (m_j Pi_ij)
         # symmetric in i, j, each fluid pair enters twice with half its power
-        # m_i m_j Pi_ij F_ij v_ij . r_ij; a wall pair (v_w = 0) once, with v_i . r_iw.
+        # m_i m_j Pi_ij F_ij v_ij . r_ij; a wall pair (v_w = 0) once, with v_i . r_iw. Its row
+        # sums come from the same reduction as eq. (8)'s (a separate sum cost +30 % per step).
         share = jnp.where(j >= nf, 1.0, 0.5)
-        dissipation = jnp.sum(self.fluid_mass[:, None] * share * viscous * geometry.grad_factor
-                              * geometry.v_dot_r)
+        pair_acc, (row_dissipation,) = pair_sum(
+            pressure + viscous, geometry, share * viscous * geometry.grad_factor * geometry.v_dot_r)
+        dissipation = jnp.sum(self.fluid_mass * row_dissipation)
+        acc = pair_acc + body_force(motion, self.time_of(step), position, velocity)
         return acc, (pair_acc, dissipation)
 
     def _power(self, motion, step, position, velocity, parts):

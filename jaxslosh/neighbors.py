@@ -1,20 +1,38 @@
-"""Neighbour lists: jax-md's cell-list ``neighbor_list`` over fluid + wall particles.
+"""Neighbour lists over fluid + wall particles: a dense list of every pair within 3h + skin.
 
-The list is built with cutoff 3h + skin and rebuilt (inside the jitted step, by jax-md's own
-displacement test) only when some particle has moved more than skin / 2 since the last build.
-Its capacity is static, 1.1 x the densest row at allocation (jax-md's default 1.25 x costs
-13-30 % more force work per step at dx = 0.01-0.02, every slot being evaluated at every
-step: benchmarks/step_variants.py). Overflow sets a flag that the driver reads on the host
-after every chunk, then it reallocates with 20 % more slots and recomputes that chunk. A pair
-is never silently dropped: results of an overflowed chunk are discarded, not written.
+The list is rebuilt (inside the jitted step) only when some particle has moved more than
+skin / 2 since the last build, so between builds it still holds every pair within the kernel
+support 3h. Two builders make the same list (the same set of pairs per row, in another
+order):
 
-jax-md's cell list needs coordinates in [0, box); tank coordinates (origin at the inner lower
-left corner, walls at negative x and z) are shifted by ``offset`` before every call.
+- ``"cells"`` (default on CPU): a cell list for the fixed tank box built on the host by a
+  compiled (numba) counting sort into cells of at least half the list radius and a 5 x 5
+  cell stencil, called from the jitted step through ``jax.pure_callback`` (positions are
+  passed under ``stop_gradient``: the list is integer data, never differentiated). At
+  dx = 0.01 (12,668 particles) a build costs ~6 ms against ~35-55 ms for jax-md's on two
+  cores (benchmarks/step_variants.py): XLA's CPU scatter and cumsum, which jax-md's
+  compaction needs, are slow, and in the impacts of the paper's 50 s ceiling case the list
+  is rebuilt every 5-10 steps.
+- ``"jax-md"`` (default on accelerators): jax-md's cell-list ``neighbor_list``, all on the
+  device (a host callback would copy positions to the host at every build).
+
+``JAXSLOSH_NEIGHBORS=cells|jax-md`` overrides the choice for a process. Both keep a static
+capacity, 1.1 x the densest row at allocation (jax-md's default 1.25 x costs 13-30 % more
+force work per step, every slot being evaluated at every step). Overflow sets the list's
+error flag, which the driver reads on the host after every chunk; it then reallocates with
+20 % more slots and recomputes that chunk. A pair is never silently dropped: results of an
+overflowed chunk are discarded, not written.
+
+The search domain is [0, box); tank coordinates (origin at the inner lower left corner,
+walls at negative x and z) are shifted by ``offset`` before every build.
 """
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
+import functools
+import os
 from dataclasses import dataclass
 
 import jax
@@ -24,28 +42,158 @@ from jax_md import partition, space
 
 from jaxslosh.kernels import SUPPORT
 
-__all__ = ["NeighborSearch", "make_neighbor_search"]
+__all__ = ["NeighborSearch", "make_neighbor_search", "BUILDERS", "default_builder"]
+
+BUILDERS = ("cells", "jax-md")
+_OVERFLOW = partition.PartitionErrorCode.NEIGHBOR_LIST_OVERFLOW
+
+
+def default_builder() -> str:
+    """``JAXSLOSH_NEIGHBORS`` if set, else ``"cells"`` on CPU and ``"jax-md"`` elsewhere."""
+    chosen = os.environ.get("JAXSLOSH_NEIGHBORS")
+    if chosen:
+        if chosen not in BUILDERS:
+            raise ValueError(f"JAXSLOSH_NEIGHBORS={chosen!r}: allowed values are "
+                             + ", ".join(repr(b) for b in BUILDERS))
+        return chosen
+    return "cells" if jax.default_backend() == "cpu" else "jax-md"
+
+
+@dataclass(frozen=True)
+class CellGrid:
+    """The host builder's cells: ``shape`` = (nx, nz) cells of ``size`` (m, m), each at least
+    half the list radius, covering the search box."""
+
+    shape: tuple[int, int]
+    size: tuple[float, float]
+    radius: float             # list radius 3h + skin (m)
+
+
+@functools.cache
+def _cell_kernels():
+    """The numba kernels (compiled at first use; numba is imported only then)."""
+    import numba
+
+    @numba.njit(nogil=True, cache=True)
+    def sort_into_cells(q, width, height, nx, nz):
+        """Counting sort by cell: (cell of each particle (N,), start of each cell in the
+        sorted order (cells + 1,), sorted order (N,), sorted x (N,), sorted z (N,))."""
+        n = q.shape[0]
+        cell = np.empty(n, np.int32)
+        start = np.zeros(nx * nz + 1, np.int32)
+        for i in range(n):
+            cx = min(max(int(q[i, 0] / width), 0), nx - 1)
+            cz = min(max(int(q[i, 1] / height), 0), nz - 1)
+            cell[i] = cz * nx + cx
+            start[cell[i] + 1] += 1
+        for c in range(nx * nz):
+            start[c + 1] += start[c]
+        fill = start[:-1].copy()
+        order = np.empty(n, np.int32)       # stable: a cell keeps the index order
+        xs = np.empty(n, q.dtype)
+        zs = np.empty(n, q.dtype)
+        for i in range(n):
+            p = fill[cell[i]]
+            order[p] = i
+            xs[p] = q[i, 0]
+            zs[p] = q[i, 1]
+            fill[cell[i]] += 1
+        return cell, start, order, xs, zs
+
+    @numba.njit(nogil=True, cache=True)
+    def fill_rows(first, last, cell, start, order, xs, zs, nx, nz, radius2, idx):
+        """Rows of the particles at sorted positions first..last-1: neighbours within
+        sqrt(radius2) from the 5 x 5 cells around each (padding N); returns the densest
+        row's count (which may exceed the capacity: overflow)."""
+        n = order.shape[0]
+        capacity = idx.shape[1]
+        densest = 0
+        row_buffer = np.empty(n + 1, np.int32)   # candidates are written before the test
+        for pi in range(first, last):
+            i = order[pi]
+            cx = cell[i] % nx
+            cz = cell[i] // nx
+            lo_x = max(cx - 2, 0)
+            hi_x = min(cx + 2, nx - 1)
+            x = xs[pi]
+            z = zs[pi]
+            count = 0
+            for row in range(max(cz - 2, 0), min(cz + 2, nz - 1) + 1):
+                # the 5 cells of a stencil row are contiguous in the sorted order; branch-free
+                for p in range(start[row * nx + lo_x], start[row * nx + hi_x + 1]):
+                    dx = xs[p] - x
+                    dz = zs[p] - z
+                    row_buffer[count] = order[p]
+                    count += (dx * dx + dz * dz < radius2) & (p != pi)
+            kept = min(count, capacity)
+            idx[i, :kept] = row_buffer[:kept]
+            idx[i, kept:] = n
+            densest = max(densest, count)
+        return densest
+
+    return sort_into_cells, fill_rows
+
+
+_THREADS = max(1, min(os.cpu_count() or 1, 8))
+
+
+@functools.cache
+def _helpers() -> concurrent.futures.ThreadPoolExecutor:
+    """The host builder's helper threads (one per core beyond the caller's, at most 7),
+    started at first use."""
+    return concurrent.futures.ThreadPoolExecutor(max(_THREADS - 1, 1),
+                                                 thread_name_prefix="jaxslosh-cells")
+
+
+def host_neighbor_list(q: np.ndarray, grid: CellGrid, capacity: int):
+    """Dense lists of positions ``q`` (..., N, 2) (search coordinates, m): (idx (..., N,
+    capacity) int32, densest row (...) int32). Host-side numpy; any leading batch axes. The
+    rows are shared out among the calling thread and one helper per further core (the
+    kernels release the GIL; inside a jitted step the caller is XLA's thread, idle
+    otherwise)."""
+    q = np.asarray(q)
+    lead, n = q.shape[:-2], q.shape[-2]
+    flat = q.reshape((-1, n, 2))
+    idx = np.empty((flat.shape[0], n, capacity), np.int32)
+    densest = np.empty(flat.shape[0], np.int32)
+    sort_into_cells, fill_rows = _cell_kernels()
+    bounds = np.linspace(0, n, _THREADS + 1).astype(int)
+    for c in range(flat.shape[0]):
+        cells = sort_into_cells(flat[c], grid.size[0], grid.size[1], *grid.shape)
+        rest = (*cells, *grid.shape, grid.radius**2, idx[c])
+        helped = [_helpers().submit(fill_rows, a, b, *rest)
+                  for a, b in zip(bounds[1:-1], bounds[2:], strict=True)]
+        own = fill_rows(bounds[0], bounds[1], *rest)
+        densest[c] = max([own] + [h.result() for h in helped])
+    return idx.reshape(lead + (n, capacity)), densest.reshape(lead)
 
 
 @dataclass(frozen=True)
 class NeighborSearch:
-    """jax-md neighbour functions for one particle layout (static, not a pytree)."""
+    """Neighbour functions for one particle layout (static, not a pytree)."""
 
     fns: partition.NeighborListFns
-    rebuild_fns: partition.NeighborListFns   # same list radius, rebuilds unconditionally
+    rebuild_fns: partition.NeighborListFns   # jax-md, same list radius, rebuilds always
     offset: np.ndarray        # (2,) m, added to tank coordinates
     box: np.ndarray           # (2,) m, size of the search domain
     cutoff: float             # interaction radius 3h (m)
     skin: float               # m
+    builder: str = "cells"    # "cells" (host cell list) or "jax-md"
+    grid: CellGrid | None = None
+    capacity_multiplier: float = 1.1
 
+    # ---------------------------------------------------------------- one case
     def allocate(self, positions, capacity: int | None = None, exact: bool = False):
-        """A new list for ``positions`` (N, 2).
+        """A new list for ``positions`` (N, 2), host-side.
 
-        By default it is sized at 1.1 x the current maximum occupancy; ``capacity`` raises
-        that to at least ``capacity`` slots per particle, or with ``exact=True`` sets it to
-        exactly ``capacity`` (which may overflow at once: used to test the recovery).
+        By default it is sized at 1.1 x the current densest row; ``capacity`` raises that to
+        at least ``capacity`` slots per particle, or with ``exact=True`` sets it to exactly
+        ``capacity`` (which may overflow at once: used to test the recovery).
         """
         q = positions + self.offset
+        if self.builder == "cells":
+            densest = int(host_neighbor_list(np.asarray(q), self.grid, 0)[1])
+            return self._new_list(jnp.asarray(q), densest, capacity, exact)
         nbrs = self.fns.allocate(q)
         if capacity is None:
             return nbrs
@@ -58,13 +206,30 @@ class NeighborSearch:
         width = nbrs.idx.shape[1]
         idx = nbrs.idx[:, :capacity] if capacity <= width else jnp.pad(
             nbrs.idx, ((0, 0), (0, capacity - width)), constant_values=n)
-        error = nbrs.error.update(partition.PartitionErrorCode.NEIGHBOR_LIST_OVERFLOW,
-                                  jnp.asarray(occupancy > capacity))
+        error = nbrs.error.update(_OVERFLOW, jnp.asarray(occupancy > capacity))
         return dataclasses.replace(nbrs, idx=idx, error=error, max_occupancy=int(capacity))
 
+    def needs_rebuild(self, positions, nbrs):
+        """Whether some particle (of any case, for a batch) has moved more than skin / 2
+        since the list was built: () bool, jittable."""
+        moved = jnp.max(jnp.sum((positions + self.offset - nbrs.reference_position) ** 2,
+                                axis=-1))
+        return moved > (0.5 * self.skin) ** 2
+
     def update(self, positions, nbrs):
-        """Update (rebuilding only if needed) inside jit."""
-        return self.fns.update(positions + self.offset, nbrs)
+        """Update (rebuilding only if some particle moved more than skin / 2) inside jit."""
+        if self.builder == "jax-md":
+            return self.fns.update(positions + self.offset, nbrs)
+        return jax.lax.cond(self.needs_rebuild(positions, nbrs), self.rebuild,
+                            lambda q, nb: nb, positions, nbrs)
+
+    def rebuild(self, positions, nbrs):
+        """The list rebuilt unconditionally at ``positions`` (N, 2) (tank coordinates), keeping
+        its capacity; jittable."""
+        q = positions + self.offset
+        if self.builder == "jax-md":
+            return self.rebuild_fns.update(q, nbrs)
+        return self._rebuild(q, nbrs)
 
     # ---------------------------------------------------------------- batches of cases
     def allocate_batch(self, positions, capacity: int | None = None, exact: bool = False):
@@ -73,6 +238,10 @@ class NeighborSearch:
         ``exact=True``, which may overflow: used to test the recovery) so that the batch is
         one pytree. Host-side (not jittable), like :meth:`allocate`."""
         q = np.asarray(positions) + self.offset
+        if self.builder == "cells":
+            densest = int(np.max(host_neighbor_list(q, self.grid, 0)[1]))
+            template = self._new_list(jnp.asarray(q[0]), densest, capacity, exact)
+            return jax.jit(jax.vmap(self._rebuild, in_axes=(0, None)))(jnp.asarray(q), template)
         lists = [self.fns.allocate(jnp.asarray(qc)) for qc in q]
         slots = max([nb.max_occupancy for nb in lists] + [capacity or 0])
         if exact and capacity is not None:
@@ -80,18 +249,18 @@ class NeighborSearch:
         cells = max(nb.cell_list_capacity or 0 for nb in lists) or None
         template = dataclasses.replace(lists[0], max_occupancy=int(slots),
                                        cell_list_capacity=cells)
-        return _rebuild_all(self.rebuild_fns, jnp.asarray(q), template)
+        return jax.jit(jax.vmap(self.rebuild_fns.update, in_axes=(0, None)))(jnp.asarray(q),
+                                                                              template)
 
     def update_batch(self, positions, nbrs):
         """Update a batch of lists (C, N, ...) inside jit with one shared criterion: all are
         rebuilt when any particle of any case has moved more than skin / 2 since the last
-        build, else none is. (jax-md's own per-list test would become a rebuild at every
-        step under vmap.) Returns (lists, rebuilt)."""
+        build, else none is. (A per-list test would become a rebuild at every step under
+        vmap.) Returns (lists, rebuilt)."""
         q = positions + self.offset
-        moved = jnp.max(jnp.sum((q - nbrs.reference_position) ** 2, axis=-1))
-        rebuild = moved > (0.5 * self.skin) ** 2
-        new = jax.lax.cond(rebuild, lambda nb: jax.vmap(self.rebuild_fns.update)(q, nb),
-                           lambda nb: nb, nbrs)
+        rebuild = self.needs_rebuild(positions, nbrs)
+        one = self._rebuild if self.builder == "cells" else self.rebuild_fns.update
+        new = jax.lax.cond(rebuild, lambda nb: jax.vmap(one)(q, nb), lambda nb: nb, nbrs)
         return new, rebuild
 
     def inside(self, positions):
@@ -99,10 +268,43 @@ class NeighborSearch:
         q = positions + self.offset
         return jnp.all((q >= 0.0) & (q < self.box), axis=-1)
 
+    # ---------------------------------------------------------------- the host builder
+    def _new_list(self, q, densest: int, capacity: int | None, exact: bool):
+        """A host-built list at q (N, 2) with jax-md's sizing rule (capacity_multiplier x the
+        densest row, at least / exactly ``capacity``)."""
+        slots = int(densest * self.capacity_multiplier)
+        if capacity is not None:
+            slots = int(capacity) if exact else max(slots, int(capacity))
+        template = partition.NeighborList(
+            idx=jnp.zeros((q.shape[0], slots), jnp.int32), reference_position=q,
+            error=partition.PartitionError(jnp.zeros((), jnp.uint8)), cell_list_capacity=None,
+            max_occupancy=slots, format=partition.NeighborListFormat.Dense, cell_size=None,
+            cell_list_fn=None, update_fn=None)
+        return jax.jit(self._rebuild)(q, template)
+
+    def _rebuild(self, q, nbrs):
+        """The list rebuilt at search coordinates q (N, 2) by the host cell list (jittable,
+        vmappable: a batch of cases is built in one callback)."""
+        n, slots = nbrs.idx.shape[-2:]
+        shapes = (jax.ShapeDtypeStruct((n, slots), jnp.int32),
+                  jax.ShapeDtypeStruct((), jnp.int32))
+        build = functools.partial(host_neighbor_list, grid=self.grid, capacity=slots)
+        idx, densest = jax.pure_callback(build, shapes, jax.lax.stop_gradient(q),
+                                         vmap_method="expand_dims")
+        error = partition.PartitionError(
+            nbrs.error.code | jnp.where(densest > slots, jnp.uint8(_OVERFLOW), jnp.uint8(0)))
+        return dataclasses.replace(nbrs, idx=idx, reference_position=q, error=error)
+
 
 def make_neighbor_search(lower: np.ndarray, upper: np.ndarray, h: float, skin: float,
-                         capacity_multiplier: float = 1.1) -> NeighborSearch:
-    """Neighbour search for particles within the box [lower, upper] (tank coordinates, m)."""
+                         capacity_multiplier: float = 1.1,
+                         builder: str | None = None) -> NeighborSearch:
+    """Neighbour search for particles within the box [lower, upper] (tank coordinates, m).
+    ``builder``: "cells" or "jax-md" (default: :func:`default_builder`)."""
+    builder = default_builder() if builder is None else builder
+    if builder not in BUILDERS:
+        raise ValueError(f"builder={builder!r}: allowed values are "
+                         + ", ".join(repr(b) for b in BUILDERS))
     cutoff = SUPPORT * h
     margin = cutoff + skin
     offset = -np.asarray(lower, float) + margin
@@ -118,11 +320,11 @@ def make_neighbor_search(lower: np.ndarray, upper: np.ndarray, h: float, skin: f
         displacement, jnp.asarray(box), r_cutoff=cutoff + skin, dr_threshold=0.0,
         capacity_multiplier=capacity_multiplier, format=partition.NeighborListFormat.Dense,
         mask_self=True)
+    radius = cutoff + skin
+    shape = tuple(max(int(b // (0.5 * radius)), 1) for b in box)
+    grid = CellGrid(shape=shape, size=tuple(float(b / s) for b, s in zip(box, shape,
+                                                                         strict=True)),
+                    radius=radius)
     return NeighborSearch(fns=fns, rebuild_fns=rebuild_fns, offset=offset, box=box,
-                          cutoff=cutoff, skin=skin)
-
-
-def _rebuild_all(rebuild_fns, q, template):
-    """Rebuild ``template`` (a list whose static capacities are kept) at each case's
-    positions q (C, N, 2)."""
-    return jax.jit(jax.vmap(rebuild_fns.update, in_axes=(0, None)))(q, template)
+                          cutoff=cutoff, skin=skin, builder=builder, grid=grid,
+                          capacity_multiplier=capacity_multiplier)

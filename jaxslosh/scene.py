@@ -161,7 +161,7 @@ class Numerics:
     balsara: bool = _f("bool", False, doc="Balsara switch on the artificial viscosity")
     dtype: str = _f("str", "float32", doc="floating-point precision",
                     choices=("float32", "float64"))
-    skin: float = _f("float", 0.5, doc="neighbour-list skin in units of dx", lo=0, hi=3,
+    skin: float = _f("float", 0.35, doc="neighbour-list skin in units of dx", lo=0, hi=3,
                      lo_open=True)
     wall_layers: int = _f("int", 0, doc="layers of wall particles (0 = enough to cover 3h)",
                           lo=0, hi=12)

@@ -1,11 +1,22 @@
-"""jax-md neighbour lists against brute force: initially, after motion and after a rebuild."""
+"""Neighbour lists against brute force (initially, after motion and after a rebuild), for both
+builders (the host cell list and jax-md's), and the two against each other."""
+
+import dataclasses
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from helpers import make_scene
 from jaxslosh.integrate import make_system
+from jaxslosh.neighbors import BUILDERS, default_builder
+
+
+def _system(builder):
+    system = make_system(make_scene())
+    return dataclasses.replace(system,
+                               neighbors=dataclasses.replace(system.neighbors, builder=builder))
 
 
 def _pairs_from_list(idx, n):
@@ -25,8 +36,9 @@ def _brute_pairs(pos, cutoff):
     return set(zip(i.tolist(), j.tolist(), strict=True))
 
 
-def test_neighbor_list_contains_every_interacting_pair():
-    system = make_system(make_scene())
+@pytest.mark.parametrize("builder", BUILDERS)
+def test_neighbor_list_contains_every_interacting_pair(builder):
+    system = _system(builder)
     ns = system.neighbors
     pos = system.all_positions(system.initial_position)
     n = pos.shape[0]
@@ -57,9 +69,52 @@ def test_neighbor_list_contains_every_interacting_pair():
         assert listed3 <= _brute_pairs(pos3, ns.cutoff + ns.skin + 1e-12)
 
 
-def test_overflow_is_flagged_not_silent():
-    system = make_system(make_scene())
+@pytest.mark.parametrize("builder", BUILDERS)
+def test_overflow_is_flagged_not_silent(builder):
+    system = _system(builder)
     ns = system.neighbors
     pos = system.all_positions(system.initial_position)
-    nbrs = ns.fns.allocate(pos + ns.offset, extra_capacity=-20)
-    assert bool(nbrs.did_buffer_overflow)
+    full = ns.allocate(pos)
+    assert not bool(full.did_buffer_overflow)
+    short = ns.allocate(pos, full.idx.shape[1] - 20, exact=True)
+    assert bool(short.did_buffer_overflow)
+    # A rebuild inside jit into too few slots flags it too (and a fitting one does not).
+    squeezed = system.all_positions(0.8 * system.initial_position)   # 1.56x denser fluid
+    assert bool(jax.jit(ns.rebuild)(squeezed, full).did_buffer_overflow)
+    assert not bool(jax.jit(ns.rebuild)(pos, full).did_buffer_overflow)
+
+
+def test_host_cell_list_equals_jax_md_list():
+    """The two builders give the same pairs in every row (orders differ) for a disordered
+    state, one case and a batch of cases (built in one callback)."""
+    cells, md = _system("cells").neighbors, _system("jax-md").neighbors
+    system = _system("cells")
+    rng = np.random.default_rng(3)
+    moved = [system.all_positions(system.initial_position
+                                  + jnp.asarray(rng.normal(0, 0.4, system.initial_position.shape)
+                                                * system.scene.numerics.dx))
+             for _ in range(3)]
+    a, b = cells.allocate(moved[0]), md.allocate(moved[0])
+    assert a.idx.shape == b.idx.shape
+    np.testing.assert_array_equal(np.sort(np.asarray(a.idx), 1), np.sort(np.asarray(b.idx), 1))
+    batch = cells.allocate_batch(jnp.stack(moved))
+    for k, q in enumerate(moved):
+        one = cells.allocate(q, batch.idx.shape[-1], exact=True)
+        np.testing.assert_array_equal(np.asarray(batch.idx[k]), np.asarray(one.idx))
+    # update_batch rebuilds every case in one callback when any moved past skin / 2
+    shifted = jnp.stack(moved) + jnp.asarray([0.6 * cells.skin, 0.0])
+    new, rebuilt = jax.jit(cells.update_batch)(shifted, batch)
+    assert bool(rebuilt)
+    n = shifted.shape[1]
+    for k in range(3):
+        assert _pairs_from_list(new.idx[k], n) == _pairs_from_list(md.allocate(shifted[k]).idx, n)
+
+
+def test_builder_choice_from_the_environment(monkeypatch):
+    monkeypatch.setenv("JAXSLOSH_NEIGHBORS", "jax-md")
+    assert default_builder() == "jax-md"
+    monkeypatch.setenv("JAXSLOSH_NEIGHBORS", "octree")
+    with pytest.raises(ValueError, match="JAXSLOSH_NEIGHBORS='octree'.*'cells', 'jax-md'"):
+        default_builder()
+    monkeypatch.delenv("JAXSLOSH_NEIGHBORS")
+    assert default_builder() == ("cells" if jax.default_backend() == "cpu" else "jax-md")

@@ -88,7 +88,10 @@ def test_overflow_is_recovered_and_changes_nothing(tmp_path, when):
 
     from jaxslosh.driver import make_simulation
 
-    overrides = {"numerics.dx": 0.05, "run.duration": 0.4, "numerics.dtype": "float64"}
+    # skin 0.5 dx: with the list radius it gives, the crowding of the first 0.4 s outgrows the
+    # still lattice's densest row (with the default 0.35 it takes longer).
+    overrides = {"numerics.dx": 0.05, "run.duration": 0.4, "numerics.dtype": "float64",
+                 "numerics.skin": 0.5}
     scene = jaxslosh.load_scene(CONFIG, overrides)
     if when == "at start":
         capacity = 8                       # far too small for the initial lattice
@@ -143,7 +146,7 @@ def test_runaway_neighbour_growth_stops_with_its_cause(tmp_path, monkeypatch):
     from jaxslosh import driver
 
     scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": 0.05, "run.duration": 0.4,
-                                         "numerics.dtype": "float64"})
+                                         "numerics.dtype": "float64", "numerics.skin": 0.5})
     system = driver.make_simulation(scene).system
     pos = system.all_positions(system.initial_position)
     nbrs = system.neighbors.allocate(pos)
