@@ -6,6 +6,11 @@ rebuild, best of 3 over 20 rebuilds):
 - ``separate_passes``: continuity and momentum each gather their neighbours and evaluate the
   kernel (the step before this change);
 - ``fused`` (adopted): one pair geometry shared by both passes, packed gathers;
+- ``fused_energy_budget``: the same with the energy budget's powers (jaxslosh.energy), whose
+  dissipation sum shares the momentum pass's one reduction;
+- ``cond_on_list_every_step``: the same, with the list passed through a ``lax.cond`` (a
+  rebuild test that never fires) at every step, as a plain scan over ``SPHSystem.step`` does;
+  the driver instead keeps the list loop-invariant between rebuilds;
 - ``fused_capacity_1.25``: the same with jax-md's default 1.25 x capacity instead of 1.1 x;
 - ``half_list``: each fluid-fluid pair once (i < j), both rows accumulated by scatter-add
   (``segment_sum``), fluid-wall pairs once from the fluid side;
@@ -186,9 +191,11 @@ def measure(dx: float, warmup: float) -> list[dict]:
         if bool(new_nbrs.did_buffer_overflow):
             nbrs = sy.neighbors.allocate(sy.all_positions(state.position), _grown(nbrs))
             continue
-        state, nbrs, done = new_state, new_nbrs, done + meas[0].shape[0]
+        state, nbrs, done = new_state, new_nbrs, done + meas["probes/elevation"].shape[0]
     q = sy.all_positions(state.position)
-    nbrs = sy.neighbors.allocate(q)
+    search_md = dataclasses.replace(sy.neighbors, builder="jax-md")
+    search_cells = dataclasses.replace(sy.neighbors, builder="cells")
+    nbrs = search_md.allocate(q)          # jax-md's (with its cell-list capacity) as template
     base = dict(dx=dx, particles=int(q.shape[0]), slots=int(nbrs.idx.shape[1]))
     rows = []
 
@@ -206,6 +213,19 @@ def measure(dx: float, warmup: float) -> list[dict]:
     # Same physics in every variant: after 100 steps the accelerations agree to round-off.
     force_row("separate_passes", _separate(sy, params), nbrs)
     force_row("fused", _fused(sy, params), nbrs)
+    sy_e = dataclasses.replace(sy, energy_budget=True)
+    state_e = sy_e.init(params, nbrs)[0]
+    loop_e = _force_loop(lambda s, v, p, nb: sy_e.complete(s, v, p, nb, params), sy_e, params)
+    rows.append(dict(variant="fused_energy_budget", **base,
+                     ms_per_step=1e3 * _best(loop_e, dataclasses.replace(
+                         state, energy=state_e.energy), nbrs) / 100))
+
+    def cond_every_step(s, v_half, pos, nb):
+        q = sy.all_positions(pos)
+        never = jnp.max(jnp.abs(q)) > 1e9          # not foldable, never true
+        nb = jax.lax.cond(never, search_cells.rebuild, lambda q, nb: nb, q, nb)
+        return sy.complete(s, v_half, pos, nb, params)
+    force_row("cond_on_list_every_step", cond_every_step, nbrs)
     s125 = make_neighbor_search(-sy.neighbors.offset + sy.neighbors.cutoff + sy.neighbors.skin,
                                 -sy.neighbors.offset + sy.neighbors.box
                                 - sy.neighbors.cutoff - sy.neighbors.skin,
@@ -229,8 +249,6 @@ def measure(dx: float, warmup: float) -> list[dict]:
             return jax.lax.scan(body, jnp.zeros((), jnp.int32), jnp.arange(20.0))[0]
         return jax.jit(run)
 
-    search_md = dataclasses.replace(sy.neighbors, builder="jax-md")
-    search_cells = dataclasses.replace(sy.neighbors, builder="cells")
     jax_md = lambda x: (search_md.rebuild_fns.update(x, nbrs).idx, None)  # noqa: E731
     rows.append(dict(variant="rebuild_jax_md", **base,
                      ms_per_rebuild=1e3 * _best(repeat(jax_md), qd) / 20))
@@ -238,7 +256,7 @@ def measure(dx: float, warmup: float) -> list[dict]:
     build = _cell_sort_builder(sy.neighbors, q.shape[0], cid_runs, int(nbrs.idx.shape[1]))
     idx_sort, overflow = jax.jit(build)(qd)
     same = np.array_equal(np.sort(np.asarray(idx_sort), 1),
-                          np.sort(np.asarray(sy.neighbors.rebuild_fns.update(qd, nbrs).idx), 1))
+                          np.sort(np.asarray(search_md.rebuild_fns.update(qd, nbrs).idx), 1))
     rows.append(dict(variant="rebuild_cell_sort", **base, run_capacity=cid_runs,
                      same_list_as_jax_md=bool(same) and not bool(overflow),
                      ms_per_rebuild=1e3 * _best(repeat(build), qd) / 20))

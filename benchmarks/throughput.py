@@ -75,10 +75,10 @@ def _advance(sim, chunk, state, nbrs, params, n_outputs):
             continue
         jax.block_until_ready(new_state)
         state, nbrs = new_state, new_nbrs
-        n = meas[0].shape[0]
+        n = meas["probes/elevation"].shape[0]
         done += n
         steps += n * system.steps_per_output
-        rebuilds += int(jnp.sum(meas[2]["rebuilds"]))
+        rebuilds += int(jnp.sum(meas["health/rebuilds"]))
     return state, nbrs, steps, rebuilds
 
 

@@ -9,10 +9,10 @@ order):
   compiled (numba) counting sort into cells of at least half the list radius and a 5 x 5
   cell stencil, called from the jitted step through ``jax.pure_callback`` (positions are
   passed under ``stop_gradient``: the list is integer data, never differentiated). At
-  dx = 0.01 (12,668 particles) a build costs ~6 ms against ~35-55 ms for jax-md's on two
-  cores (benchmarks/step_variants.py): XLA's CPU scatter and cumsum, which jax-md's
-  compaction needs, are slow, and in the impacts of the paper's 50 s ceiling case the list
-  is rebuilt every 5-10 steps.
+  dx = 0.01 (12,024 particles) a build costs 3.2 ms against 28.6 ms for jax-md's on two
+  cores, both inside a jitted scan (benchmarks/step_variants.py): XLA's CPU scatter and
+  cumsum, which jax-md's compaction needs, are slow, and in the impacts of the paper's 50 s
+  ceiling case the list is rebuilt every 5-10 steps.
 - ``"jax-md"`` (default on accelerators): jax-md's cell-list ``neighbor_list``, all on the
   device (a host callback would copy positions to the host at every build).
 
