@@ -36,6 +36,7 @@ which JAX detects); the case axis spans every host's devices and process 0 write
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -141,6 +142,13 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from jaxslosh.records import RecordError
     from jaxslosh.scene import SceneError
+
+    if os.environ.get("JAXSLOSH_NEIGHBORS"):      # checked before any compute
+        from jaxslosh.neighbors import default_builder
+        try:
+            default_builder()
+        except ValueError as exc:
+            return _fail(str(exc), 2)
 
     try:
         if args.command == "check":

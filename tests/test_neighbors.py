@@ -118,3 +118,19 @@ def test_builder_choice_from_the_environment(monkeypatch):
         default_builder()
     monkeypatch.delenv("JAXSLOSH_NEIGHBORS")
     assert default_builder() == ("cells" if jax.default_backend() == "cpu" else "jax-md")
+
+
+def test_cli_rejects_an_unknown_builder_before_compute(tmp_path):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    config = Path(__file__).parents[1] / "configs" / "small_amplitude.toml"
+    env = {**os.environ, "JAXSLOSH_NEIGHBORS": "octree"}
+    proc = subprocess.run([sys.executable, "-m", "jaxslosh", "run", str(config), "--out",
+                           str(tmp_path)], capture_output=True, text=True, env=env, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        "jaxslosh: error: JAXSLOSH_NEIGHBORS='octree': allowed values are 'cells', 'jax-md'"]
+    assert not (tmp_path / "results.h5").exists()
