@@ -52,11 +52,15 @@ def default_builder() -> str:
     """``JAXSLOSH_NEIGHBORS`` if set, else ``"cells"`` on CPU and ``"jax-md"`` elsewhere."""
     chosen = os.environ.get("JAXSLOSH_NEIGHBORS")
     if chosen:
-        if chosen not in BUILDERS:
-            raise ValueError(f"JAXSLOSH_NEIGHBORS={chosen!r}: allowed values are "
-                             + ", ".join(repr(b) for b in BUILDERS))
-        return chosen
+        return _checked_builder("JAXSLOSH_NEIGHBORS", chosen)
     return "cells" if jax.default_backend() == "cpu" else "jax-md"
+
+
+def _checked_builder(name: str, value: str) -> str:
+    if value not in BUILDERS:
+        raise ValueError(f"{name}={value!r}: allowed values are "
+                         + ", ".join(repr(b) for b in BUILDERS))
+    return value
 
 
 @dataclass(frozen=True)
@@ -241,26 +245,25 @@ class NeighborSearch:
         if self.builder == "cells":
             densest = int(np.max(host_neighbor_list(q, self.grid, 0)[1]))
             template = self._new_list(jnp.asarray(q[0]), densest, capacity, exact)
-            return jax.jit(jax.vmap(self._rebuild, in_axes=(0, None)))(jnp.asarray(q), template)
-        lists = [self.fns.allocate(jnp.asarray(qc)) for qc in q]
-        slots = max([nb.max_occupancy for nb in lists] + [capacity or 0])
-        if exact and capacity is not None:
-            slots = capacity
-        cells = max(nb.cell_list_capacity or 0 for nb in lists) or None
-        template = dataclasses.replace(lists[0], max_occupancy=int(slots),
-                                       cell_list_capacity=cells)
-        return jax.jit(jax.vmap(self.rebuild_fns.update, in_axes=(0, None)))(jnp.asarray(q),
-                                                                              template)
+        else:
+            lists = [self.fns.allocate(jnp.asarray(qc)) for qc in q]
+            slots = max([nb.max_occupancy for nb in lists] + [capacity or 0])
+            if exact and capacity is not None:
+                slots = capacity
+            cells = max(nb.cell_list_capacity or 0 for nb in lists) or None
+            template = dataclasses.replace(lists[0], max_occupancy=int(slots),
+                                           cell_list_capacity=cells)
+        return jax.jit(jax.vmap(self.rebuild, in_axes=(0, None)))(jnp.asarray(positions),
+                                                                  template)
 
     def update_batch(self, positions, nbrs):
         """Update a batch of lists (C, N, ...) inside jit with one shared criterion: all are
         rebuilt when any particle of any case has moved more than skin / 2 since the last
         build, else none is. (A per-list test would become a rebuild at every step under
         vmap.) Returns (lists, rebuilt)."""
-        q = positions + self.offset
         rebuild = self.needs_rebuild(positions, nbrs)
-        one = self._rebuild if self.builder == "cells" else self.rebuild_fns.update
-        new = jax.lax.cond(rebuild, lambda nb: jax.vmap(one)(q, nb), lambda nb: nb, nbrs)
+        new = jax.lax.cond(rebuild, lambda nb: jax.vmap(self.rebuild)(positions, nb),
+                           lambda nb: nb, nbrs)
         return new, rebuild
 
     def inside(self, positions):
@@ -301,10 +304,7 @@ def make_neighbor_search(lower: np.ndarray, upper: np.ndarray, h: float, skin: f
                          builder: str | None = None) -> NeighborSearch:
     """Neighbour search for particles within the box [lower, upper] (tank coordinates, m).
     ``builder``: "cells" or "jax-md" (default: :func:`default_builder`)."""
-    builder = default_builder() if builder is None else builder
-    if builder not in BUILDERS:
-        raise ValueError(f"builder={builder!r}: allowed values are "
-                         + ", ".join(repr(b) for b in BUILDERS))
+    builder = default_builder() if builder is None else _checked_builder("builder", builder)
     cutoff = SUPPORT * h
     margin = cutoff + skin
     offset = -np.asarray(lower, float) + margin
