@@ -40,9 +40,9 @@ OUT = Path("runs/bench_calibration")
 
 def _measure(kind: str, dx: float, duration: float) -> dict:
     """In this process: compile and run one misfit (kind = forward) or misfit + gradient."""
-    from jaxslosh.calibration import _misfit_of, sph_series_fn
-    from jaxslosh.driver import make_simulation
-    from jaxslosh.records import load_record, resolve_record
+    from jaxslosh.output.records import load_record, resolve_record
+    from jaxslosh.studies.calibration import _misfit_of, sph_series_fn
+    from jaxslosh.studies.run import make_simulation
 
     scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": dx, "run.duration": duration})
     sim = make_simulation(scene, energy_budget=False)   # as the misfit: no energy budget
@@ -100,7 +100,7 @@ def gradient_part(args) -> list[dict]:
 
 
 def fit_part(args) -> list[dict]:
-    from jaxslosh.calibration import calibrate
+    from jaxslosh.studies.calibration import calibrate
 
     window = tuple(args.window)
     rows = []
@@ -120,8 +120,8 @@ def fit_part(args) -> list[dict]:
         rows += _rows(model, "modal.damping", res, time.perf_counter() - t0)
     alpha = sph.calibrated["numerics.alpha"]
     if args.check_dx:
-        from jaxslosh.driver import run
-        from jaxslosh.records import compare, load_record, resolve_record
+        from jaxslosh.output.records import compare, load_record, resolve_record
+        from jaxslosh.studies.run import run
 
         fine = jaxslosh.load_scene(CONFIG, {"numerics.dx": args.check_dx})
         t_rec, eta_rec = load_record(resolve_record(fine.record.file, fine.source))

@@ -31,7 +31,7 @@ import h5py
 import numpy as np
 
 import jaxslosh
-from jaxslosh.io import load_if_complete
+from jaxslosh.output.results import load_if_complete
 
 CONFIGS = Path(__file__).parents[1] / "configs"
 

@@ -29,7 +29,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxslosh  # noqa: E402
-from jaxslosh.io import load_if_complete  # noqa: E402
+from jaxslosh.output.results import load_if_complete  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PANELS = ["pure surge", "pure pitch", "coupled, 0 deg", "coupled, 90 deg", "coupled, 180 deg"]

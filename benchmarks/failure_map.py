@@ -45,7 +45,7 @@ from pathlib import Path
 import numpy as np
 
 import jaxslosh
-from jaxslosh.io import load_results
+from jaxslosh.output.results import load_results
 from jaxslosh.scene import SceneError
 
 CONFIG = Path(__file__).parents[1] / "configs" / "cuiliu_surge_0.9w1.toml"
@@ -194,7 +194,7 @@ PROVOKED = [
 
 
 def _limit(dx: float) -> float:
-    from jaxslosh.integrate import time_step_limit
+    from jaxslosh.sph.integrate import time_step_limit
 
     return time_step_limit(_base(dx, 10.0))
 

@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 
 import jaxslosh
-from jaxslosh.io import load_if_complete
-from jaxslosh.records import compare, load_record, resolve_record
+from jaxslosh.output.records import compare, load_record, resolve_record
+from jaxslosh.output.results import load_if_complete
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "configs" / "faltinsen_T1.3.toml"

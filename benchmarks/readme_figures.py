@@ -21,7 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import jaxslosh  # noqa: E402
-from jaxslosh.records import compare, load_record, resolve_record  # noqa: E402
+from jaxslosh.output.records import compare, load_record, resolve_record  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

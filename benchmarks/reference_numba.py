@@ -1,6 +1,6 @@
 """A hand-written numba version of jaxslosh's SPH step, for side-by-side throughput (issue 8).
 
-The same per-step work as :meth:`jaxslosh.integrate.SPHSystem.step` on a surge-only scene:
+The same per-step work as :meth:`jaxslosh.sph.integrate.SPHSystem.step` on a surge-only scene:
 kick, drift, a cell list rebuilt at every step (counting sort into cells of size 3h), the
 continuity pass (eq. 7) over the fluid particles, the density drift, the wall-pressure
 sensor pass (eq. 17) over the wall particles, the momentum pass (eqs. 8-9) over the fluid

@@ -6,7 +6,7 @@ rebuild, best of 3 over 20 rebuilds):
 - ``separate_passes``: continuity and momentum each gather their neighbours and evaluate the
   kernel (the step before this change);
 - ``fused`` (adopted): one pair geometry shared by both passes, packed gathers;
-- ``fused_energy_budget``: the same with the energy budget's powers (jaxslosh.energy), whose
+- ``fused_energy_budget``: the same with the energy budget's powers (jaxslosh.sph.energy), whose
   dissipation sum shares the momentum pass's one reduction;
 - ``cond_on_list_every_step``: the same, with the list passed through a ``lax.cond`` (a
   rebuild test that never fires) at every step, as a plain scan over ``SPHSystem.step`` does;
@@ -40,16 +40,17 @@ import numpy as np
 
 from _report import report  # benchmarks/_report.py
 
-from jaxslosh.driver import _grown, make_simulation
-from jaxslosh.forces import (
+from jaxslosh.engine.health import grown_capacity
+from jaxslosh.engine.program import case_inputs, make_simulation
+from jaxslosh.motion import body_force
+from jaxslosh.sph.forces import (
     density_from_pressure,
     pair_geometry,
     pressure_from_density,
     sound_speed_at,
 )
-from jaxslosh.integrate import SPHState
-from jaxslosh.motion import body_force
-from jaxslosh.neighbors import make_neighbor_search
+from jaxslosh.sph.integrate import SPHState
+from jaxslosh.sph.neighbors import make_neighbor_search
 
 CONFIG = Path(__file__).parents[1] / "configs" / "faltinsen_T1.3.toml"
 
@@ -184,12 +185,14 @@ def measure(dx: float, warmup: float) -> list[dict]:
     sim = make_simulation(scene, energy_budget=False)   # the step the numba reference does
     sy, params = sim.system, sim.system.params
     state, nbrs = sy.init(params)
-    chunk = jax.jit(sim.chunk)
+    inputs = case_inputs(scene, sim.system)
+    chunk = jax.jit(lambda i, s, nb: sim.chunk(i, s, nb, sim.outputs_per_chunk))
     done = 0
     while done < sim.n_outputs:
-        new_state, new_nbrs, meas = chunk(state, nbrs, params)
+        new_state, new_nbrs, meas = chunk(inputs, state, nbrs)
         if bool(new_nbrs.did_buffer_overflow):
-            nbrs = sy.neighbors.allocate(sy.all_positions(state.position), _grown(nbrs))
+            nbrs = sy.neighbors.allocate(sy.all_positions(state.position),
+                                           grown_capacity(nbrs.max_occupancy))
             continue
         state, nbrs, done = new_state, new_nbrs, done + meas["probes/elevation"].shape[0]
     q = sy.all_positions(state.position)

@@ -45,7 +45,8 @@ import jax.numpy as jnp  # noqa: E402
 
 from _report import report  # noqa: E402  (benchmarks/_report.py)
 
-from jaxslosh.driver import _grown, make_simulation  # noqa: E402
+from jaxslosh.engine.health import grown_capacity
+from jaxslosh.engine.program import case_inputs, make_simulation  # noqa: E402
 
 CONFIG = Path(__file__).parents[1] / "configs" / "faltinsen_T1.3.toml"
 
@@ -64,14 +65,15 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def _advance(sim, chunk, state, nbrs, params, n_outputs):
+def _advance(sim, chunk, inputs, state, nbrs, n_outputs):
     """Run n_outputs output intervals with overflow recovery; (state, nbrs, steps, rebuilds)."""
     system = sim.system
     done = steps = rebuilds = 0
     while done < n_outputs:
-        new_state, new_nbrs, meas = chunk(state, nbrs, params)
+        new_state, new_nbrs, meas = chunk(inputs, state, nbrs)
         if bool(new_nbrs.did_buffer_overflow):
-            nbrs = system.neighbors.allocate(system.all_positions(state.position), _grown(nbrs))
+            nbrs = system.neighbors.allocate(system.all_positions(state.position),
+                                           grown_capacity(nbrs.max_occupancy))
             continue
         jax.block_until_ready(new_state)
         state, nbrs = new_state, new_nbrs
@@ -101,15 +103,16 @@ def measure(dx: float, warmup: float, duration: float, dtype: str, numba: bool,
     system = sim.system
     params = system.params
     state, nbrs = system.init(params)
-    chunk = jax.jit(sim.chunk)
+    inputs = case_inputs(scene, sim.system)
+    chunk = jax.jit(lambda i, s, nb: sim.chunk(i, s, nb, sim.outputs_per_chunk))
     t0 = time.perf_counter()
-    jax.block_until_ready(chunk.lower(state, nbrs, params).compile())
+    jax.block_until_ready(chunk.lower(inputs, state, nbrs).compile())
     compile_s = time.perf_counter() - t0   # from scratch, or from the persistent cache
     per_second = round(1.0 / scene.run.output_interval)
-    state, nbrs, _, _ = _advance(sim, chunk, state, nbrs, params, round(warmup * per_second))
+    state, nbrs, _, _ = _advance(sim, chunk, inputs, state, nbrs, round(warmup * per_second))
     start_state = state
     t0 = time.perf_counter()
-    state, nbrs, steps, rebuilds = _advance(sim, chunk, state, nbrs, params,
+    state, nbrs, steps, rebuilds = _advance(sim, chunk, inputs, state, nbrs,
                                             round(duration * per_second))
     wall = time.perf_counter() - t0
     # Interacting pairs (r < 3h) of the fluid rows at the end of the window.

@@ -9,7 +9,7 @@ small-amplitude scene, so 10 % needs a crest of ~0.25 dx): there linear theory
 is the better answer, the point is marked "unresolved" and left out of the boundary. Writes
 validity.csv and
 validity.png in --out, and prints the steepness (k1 x linear wall crest) below which each
-model stayed valid: the thresholds of model = "auto" (jaxslosh/modal.py) come from here.
+model stayed valid: the thresholds of model = "auto" (jaxslosh/modal/solve.py) come from here.
 
     python benchmarks/validity.py [--out runs/validity] [--dx 0.04] [--duration 8]
 """

@@ -5,18 +5,22 @@
     jaxslosh run --resume DIR
         jaxslosh.resume(DIR)
     jaxslosh sweep CONFIG [--set k=v ...] [--out DIR] [--batch-size N] [--devices N]
+                   [--host-devices N]
+        jaxslosh.use_host_devices(N)     # before any JAX computation; 1 CPU device per core
         jaxslosh.sweep(jaxslosh.load_scene(CONFIG, {k: v, ...}), out=DIR, batch_size=N,
                        devices=jax.devices()[:N])
+    jaxslosh sweep --resume DIR
+        jaxslosh.resume(DIR)
     jaxslosh animate DIR [--color pressure|speed] [--out FILE] [--fps N] [--case K]
-        jaxslosh.animate.animate(DIR, out=FILE, color=..., fps=N, case=K)
+        jaxslosh.output.animate.animate(DIR, out=FILE, color=..., fps=N, case=K)
     jaxslosh xdmf DIR
-        jaxslosh.xdmf.write_xdmf(DIR)          (runs write it themselves)
+        jaxslosh.output.xdmf.write_xdmf(DIR)          (runs write it themselves)
     jaxslosh check CONFIG [--set k=v ...]
         jaxslosh.load_scene(CONFIG, {k: v, ...})
     jaxslosh plot DIR [--record CSV]
-        jaxslosh.plot.plot_results(DIR, record=CSV)   (plot_sweep(DIR) for a sweep)
+        jaxslosh.output.plot.plot_results(DIR, record=CSV)   (plot_sweep(DIR) for a sweep)
     jaxslosh chart speed-accuracy [--out DIR] [--dx ...] [--small-dx ...]
-        jaxslosh.chart.speed_accuracy(DIR, dx=..., small_dx=...)
+        jaxslosh.studies.chart.speed_accuracy(DIR, dx=..., small_dx=...)
     jaxslosh calibrate CONFIG [--record CSV] --param NAME[=START] [--param ...]
                        [--window T0 T1] [--iterations N] [--learning-rate LR]
                        [--segment S] [--out DIR]
@@ -66,7 +70,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--no-plot", action="store_true", help="do not write the PNG")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     sw = sub.add_parser("sweep", help="run the cases of a scene's [sweep] table as one batch")
-    sw.add_argument("config", help="scene TOML file with a [sweep] table")
+    sw.add_argument("config", nargs="?", default=None,
+                    help="scene TOML file with a [sweep] table")
     sw.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                     help="override a scene key, or a sweep list: --set "
                          "'sweep.pitch.phase_deg=[0, 90, 180]'")
@@ -75,6 +80,12 @@ def _parser() -> argparse.ArgumentParser:
                     help="cases per jitted call (default: all that fit in memory)")
     sw.add_argument("--devices", type=int, default=None,
                     help="shard the cases over the first N devices (default: all)")
+    sw.add_argument("--resume", default=None, metavar="DIR",
+                    help="continue the killed sweep in DIR from its checkpoints (its own "
+                         "scene: give no CONFIG, --set or --out)")
+    sw.add_argument("--host-devices", type=int, default=None, metavar="N",
+                    help="split the CPU into N JAX devices, one case per device at a time "
+                         "(default: the cores this process may use; 1: no split)")
     sw.add_argument("--distributed", action="store_true",
                     help="call jax.distributed.initialize() first (one process per host)")
     sw.add_argument("--coordinator", default=None, help="HOST:PORT of process 0")
@@ -140,11 +151,11 @@ def _fail(msg: str, code: int) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    from jaxslosh.records import RecordError
+    from jaxslosh.output.records import RecordError
     from jaxslosh.scene import SceneError
 
     if os.environ.get("JAXSLOSH_NEIGHBORS"):      # checked before any compute
-        from jaxslosh.neighbors import default_builder
+        from jaxslosh.sph.neighbors import default_builder
         try:
             default_builder()
         except ValueError as exc:
@@ -160,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "calibrate":
             return _calibrate(args)
         if args.command == "animate":
-            from jaxslosh.animate import animate
+            from jaxslosh.output.animate import animate
 
             try:
                 path = animate(args.run_dir, out=args.out, color=args.color, fps=args.fps,
@@ -170,7 +181,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {path}")
             return 0
         if args.command == "xdmf":
-            from jaxslosh.xdmf import write_xdmf
+            from jaxslosh.output.xdmf import write_xdmf
 
             try:
                 print(f"wrote {write_xdmf(args.run_dir)}")
@@ -178,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
                 return _fail(str(exc), 2)
             return 0
         if args.command == "chart":
-            from jaxslosh.chart import speed_accuracy
+            from jaxslosh.studies.chart import speed_accuracy
 
             png, csv_path, rows, order = speed_accuracy(args.out, dx=tuple(args.dx),
                                                         small_dx=tuple(args.small_dx),
@@ -194,8 +205,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {png} and {csv_path}")
             return 0
         if args.command == "plot":
-            from jaxslosh.io import SweepResults, load_results
-            from jaxslosh.plot import plot_results, plot_sweep
+            from jaxslosh.output.plot import plot_results, plot_sweep
+            from jaxslosh.output.results import SweepResults, load_results
 
             if isinstance(load_results(args.run_dir), SweepResults):
                 print(f"wrote {plot_sweep(args.run_dir, out=args.out)}")
@@ -220,13 +231,13 @@ def _scene(args):
 
 
 def _check(args) -> int:
-    from jaxslosh.integrate import default_time_step
-    from jaxslosh.particles import initial_fluid, walls
+    from jaxslosh.sph.integrate import default_time_step
+    from jaxslosh.sph.particles import initial_fluid, walls
 
     scene = _scene(args)
     if scene.sweep is not None:
-        from jaxslosh.batch import group_cases
         from jaxslosh.scene import sweep_cases
+        from jaxslosh.studies.sweep import group_cases
 
         cases = sweep_cases(scene)
         groups = group_cases(cases)
@@ -258,13 +269,13 @@ def _check(args) -> int:
 def _run(args) -> int:
     # The scene and its record are checked before the simulation code (jax-md, the plots)
     # is imported, so that bad input is rejected in a few seconds.
-    from jaxslosh.records import check_record
+    from jaxslosh.output.records import check_record
 
     if args.config is not None and args.resume is None:
         scene = _scene(args)
         check_record(scene)   # a missing or malformed record fails now, not after the run
-    from jaxslosh.driver import SimulationError, resume, run
-    from jaxslosh.plot import plot_results
+    from jaxslosh.output.plot import plot_results
+    from jaxslosh.studies.run import SimulationError, resume, run
 
     if args.resume is not None:
         if args.config is not None or args.set or args.out is not None:
@@ -325,8 +336,8 @@ def _run_failed(exc, out: Path) -> int:
 
 
 def _calibrate(args) -> int:
-    from jaxslosh.calibration import DEFAULT_SEGMENT, calibrate, parse_param
-    from jaxslosh.driver import SimulationError
+    from jaxslosh.studies.calibration import DEFAULT_SEGMENT, calibrate, parse_param
+    from jaxslosh.studies.run import SimulationError
 
     params = [parse_param(p) for p in args.param] or [("numerics.alpha", None)]
     scene = _scene(args)
@@ -346,6 +357,18 @@ def _calibrate(args) -> int:
 
 
 def _sweep(args) -> int:
+    from jaxslosh.runtime import use_host_devices
+
+    if args.host_devices is not None and args.host_devices < 1:
+        return _fail(f"--host-devices: must be >= 1 (got {args.host_devices})", 2)
+    if args.resume is not None and (args.config or args.set or args.out):
+        return _fail("--resume DIR continues the sweep in DIR with its own scene; give no "
+                     "CONFIG, --set or --out", 2)
+    if args.resume is None and args.config is None:
+        return _fail("sweep: give a scene CONFIG (a TOML file with a [sweep] table) or "
+                     "--resume DIR", 2)
+    # Before JAX starts: one CPU device per usable core, so cases run in parallel.
+    use_host_devices(args.host_devices)
     import jax
 
     if args.distributed:
@@ -355,12 +378,17 @@ def _sweep(args) -> int:
         # CPU processes talk through gloo (GPUs use NCCL regardless of this setting).
         jax.config.update("jax_cpu_collectives_implementation", "gloo")
         jax.distributed.initialize(**kw)
-    from jaxslosh.batch import SweepError, sweep  # after initialize: jax-md starts JAX
+    from jaxslosh.studies.sweep import SweepError, resume_sweep, sweep
 
-    scene = _scene(args)
-    if scene.sweep is None:
-        return _fail(f"{args.config}: no [sweep] table; add one (see README, Sweeps) or "
-                     "give one with --set 'sweep.surge.amplitude=[0.01, 0.02]'", 2)
+    if args.resume is not None:
+        out = Path(args.resume)
+        scene = None
+    else:
+        scene = _scene(args)
+        if scene.sweep is None:
+            return _fail(f"{args.config}: no [sweep] table; add one (see README, Sweeps) or "
+                         "give one with --set 'sweep.surge.amplitude=[0.01, 0.02]'", 2)
+        out = Path(args.out) if args.out else Path("runs") / scene.name
     devices = jax.devices()
     if args.devices is not None:
         if not 1 <= args.devices <= len(devices):
@@ -368,10 +396,15 @@ def _sweep(args) -> int:
         devices = devices[:args.devices]
     if args.batch_size is not None and args.batch_size < 1:
         return _fail(f"--batch-size: must be >= 1 (got {args.batch_size})", 2)
-    out = Path(args.out) if args.out else Path("runs") / scene.name
+    options = dict(progress=not args.quiet, plot=not args.no_plot,
+                   batch_size=args.batch_size, devices=devices)
     try:
-        res = sweep(scene, out=out, progress=not args.quiet, plot=not args.no_plot,
-                    batch_size=args.batch_size, devices=devices)
+        if scene is None:
+            res = resume_sweep(out, **options)
+        else:
+            res = sweep(scene, out=out, **options)
+    except FileNotFoundError as exc:
+        return _fail(f"--resume {out}: {exc}", 2)
     except SweepError as exc:
         print(f"jaxslosh: some cases failed: {exc}\n  the others completed; all is in "
               f"{out / 'results.h5'}", file=sys.stderr)

@@ -29,18 +29,26 @@ from dataclasses import dataclass, field
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxslosh.scene import Pitch, Scene, Surge
 
 __all__ = ["Harmonic", "Motion", "harmonic", "make_motion", "body_force", "ramp_factor"]
 
 
+def _xp(t):
+    """numpy for host arrays (scene validation and the time step start no JAX backend), else
+    jax.numpy."""
+    return np if isinstance(t, np.ndarray | float | int) else jnp
+
+
 def ramp_factor(t, ramp: float):
     """Smooth ramp 0 -> 1 over ``ramp`` seconds: (1 - cos(pi t / ramp)) / 2; 1 if ramp = 0."""
+    xp = _xp(t)
     if ramp <= 0.0:
-        return jnp.ones_like(t)
-    s = jnp.clip(t / ramp, 0.0, 1.0)
-    return 0.5 * (1.0 - jnp.cos(math.pi * s))
+        return xp.ones_like(t)
+    s = xp.clip(t / ramp, 0.0, 1.0)
+    return 0.5 * (1.0 - xp.cos(math.pi * s))
 
 
 @jax.tree_util.register_dataclass
@@ -62,11 +70,12 @@ class Harmonic:
     ramp: float = field(default=0.0, metadata=dict(static=True))
 
     def __call__(self, t):
+        xp = _xp(t)
         arg = self.frequency * t + self.phase
         if self.start == "sine":
-            base = self.amplitude * jnp.sin(arg)
+            base = self.amplitude * xp.sin(arg)
         else:
-            base = self.amplitude * (jnp.cos(arg) - jnp.cos(self.phase))
+            base = self.amplitude * (xp.cos(arg) - xp.cos(self.phase))
         return ramp_factor(t, self.ramp) * base
 
 
@@ -163,10 +172,24 @@ def body_force(motion: Motion, t, position, velocity=None):
 
 def max_frame_acceleration(motion: Motion, duration: float, extent: float) -> float:
     """Largest |F| (m/s^2) over [0, duration] for points within ``extent`` m of the rotation
-    centre, sampled finely (for the force condition on dt)."""
+    centre, sampled finely (for the force condition on dt): |xdd_s| + g + extent (|thetadd|
+    + thetad^2), eqs. (14)-(15) bounded term by term.
+
+    Evaluated on the host in float64 numpy (so that validating a scene starts no JAX
+    backend): the motion's derivatives by central differences of step 1e-4 s, whose error
+    (~1e-8 of the amplitude omega^2 for omega < 10 rad/s) is immaterial for a bound. The body
+    force of the simulation itself differentiates the motion exactly (autodiff)."""
     n = max(2000, int(200 * duration))
-    t = jnp.linspace(0.0, duration, n)
-    _, _, sacc = jax.vmap(motion.surge_kinematics)(t)
-    _, rate, rate_dot = jax.vmap(motion.pitch_kinematics)(t)
-    a = (jnp.abs(sacc) + motion.gravity + extent * (jnp.abs(rate_dot) + rate**2))
-    return float(jnp.max(a))
+    t = np.linspace(0.0, duration, n)
+    step = 1e-4
+
+    def rates(q):
+        if q is None:
+            return np.zeros_like(t), np.zeros_like(t)
+        before, now, after = (np.asarray(q(t + s), float) for s in (-step, 0.0, step))
+        return (after - before) / (2 * step), (after - 2 * now + before) / step**2
+
+    _, surge_acc = rates(motion.surge)
+    rate, rate_dot = rates(motion.pitch)
+    a = np.abs(surge_acc) + motion.gravity + extent * (np.abs(rate_dot) + rate**2)
+    return float(np.max(a))

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import copy
 
-import jaxslosh  # noqa: F401  (enables x64)
+import jaxslosh  # noqa: F401
 from jaxslosh.scene import scene_from_dict
 
 BASE = {

@@ -20,9 +20,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from helpers import make_scene_dict
-from jaxslosh import cli, driver, modal
-from jaxslosh.integrate import time_step_limit
-from jaxslosh.scene import _SECTIONS, _toml_key, _toml_value, scene_from_dict
+from jaxslosh import cli, modal
+from jaxslosh.scene import scene_from_dict
+from jaxslosh.scene.schema import _SECTIONS, _toml_key, _toml_value
+from jaxslosh.sph.integrate import time_step_limit
+from jaxslosh.studies import run as driver
 
 SETTINGS = settings(max_examples=40, deadline=None,
                     suppress_health_check=[HealthCheck.function_scoped_fixture])

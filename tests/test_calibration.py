@@ -1,4 +1,4 @@
-"""Gradient calibration (jaxslosh.calibration): adjoint gradients against central finite
+"""Gradient calibration (jaxslosh.studies.calibration): adjoint gradients against central finite
 differences, finite gradients through a breaking run, recovery of a known alpha from a
 synthetic record, the modal tier, calibration.h5 and the command line."""
 
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import jaxslosh
-from jaxslosh.calibration import CalibrationError, calibrate, make_misfit, parse_param
 from jaxslosh.scene import load_scene
+from jaxslosh.studies.calibration import CalibrationError, calibrate, make_misfit, parse_param
 
 CONFIG = "configs/faltinsen_T1.3.toml"
 
@@ -124,7 +124,8 @@ def test_modal_damping_gradient_and_recovery(tmp_path):
     (["numerics.gamma"], None, "--param numerics.gamma: not a calibratable parameter"),
     (["numerics.beta"], None, "--param numerics.beta: starts at 0.0"),
     (["modal.damping"], None, "--param modal.damping: not a parameter of model = 'sph'"),
-    (["numerics.alpha=-1"], None, "--param numerics.alpha: starting value must be positive"),
+    (["numerics.alpha=-1"], None,
+     "--param numerics.alpha: starting value must be a positive finite number"),
     (["numerics.alpha", "numerics.alpha"], None, "--param: a parameter is given twice"),
     (["numerics.alpha"], (5.0, 2.0), "--window 5.0 2.0: needs 0 <= t0 < t1"),
     (["numerics.alpha"], (20.0, 30.0), "--window 20.0 30.0: fewer than two record points"),
@@ -132,8 +133,7 @@ def test_modal_damping_gradient_and_recovery(tmp_path):
 def test_bad_calibration_input_names_the_option(params, window, message, tmp_path):
     with pytest.raises(CalibrationError) as err:
         calibrate(coarse(), params=params, window=window, out=tmp_path, progress=False)
-    assert str(err.value).startswith(message.split(":")[0])
-    assert message.split(": ", 1)[1].split(" ")[0] in str(err.value)
+    assert str(err.value).startswith(message), str(err.value)
 
 
 def test_parse_param():

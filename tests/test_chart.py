@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 
-from jaxslosh.chart import speed_accuracy
+from jaxslosh.studies.chart import speed_accuracy
 
 
 def test_speed_accuracy_chart_writes_png_csv_and_reuses_runs(tmp_path):

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import jaxslosh
-from jaxslosh.animate import animate
+from jaxslosh.output.animate import animate
 
 CONFIG = Path(__file__).parents[1] / "configs" / "faltinsen_T1.3.toml"
 
@@ -70,7 +70,7 @@ def test_meshio_reads_the_time_series_back(run_dir):
 
 
 def test_xdmf_is_rewritten_atomically_with_the_run(run_dir, tmp_path):
-    from jaxslosh.xdmf import write_xdmf
+    from jaxslosh.output.xdmf import write_xdmf
 
     again = write_xdmf(run_dir, out=tmp_path / "copy.xdmf")
     assert again.read_text() == (run_dir / "results.xdmf").read_text()

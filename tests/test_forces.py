@@ -4,7 +4,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxslosh.forces import (
+from jaxslosh.sph.forces import (
     SPHParams,
     balsara_switch,
     density_from_pressure,
@@ -72,7 +72,7 @@ def test_shared_pair_geometry_equals_separate_passes(balsara):
     import jax
 
     from helpers import make_scene
-    from jaxslosh.integrate import make_system
+    from jaxslosh.sph.integrate import make_system
 
     scene = make_scene(surge={"amplitude": 0.02, "frequency_ratio": 1.0},
                        numerics={"dx": 0.04, "balsara": balsara})

@@ -34,19 +34,27 @@ def test_still_water_stays_still(still_water):
     assert np.abs(res.elevation[late, 0]).max() < 0.25 * scene.numerics.dx
 
 
-def test_mass_is_exact(still_water):
+def test_mass_and_volume_are_kept(still_water):
+    """Particle masses are constants of the scheme, so mass is conserved by construction; what
+    can drift is the density field. Over 2 s of still water no particle is lost at any output
+    and the fluid volume sum_i m_i / rho_i at the end equals the initial one within 0.2 %
+    (the hydrostatic compression itself is ~1 % at the bottom: a drifting density field or
+    leaking particles would show at that scale)."""
     scene, res = still_water
-    from jaxslosh.particles import initial_fluid
+    from jaxslosh.sph.particles import initial_fluid
 
     init = initial_fluid(scene)
-    last = res.snapshot(-1)
-    assert last["position"].shape == init.position.shape  # no particle created or lost
+    assert res.health["particles_lost"].max() == 0
+    assert res.health["particles_outside"].max() == 0
+    first, last = res.snapshot(0), res.snapshot(-1)
     x, z = last["position"][:, 0], last["position"][:, 1]
     assert np.all((x > 0) & (x < scene.tank.length) & (z > 0))
-    # Particle masses are constants of the scheme; the total equals rho0-based hydrostatic mass.
-    total = init.mass.sum()
+    volume = lambda snap: float(np.sum(init.mass / snap["density"]))  # noqa: E731
+    assert volume(first) == pytest.approx(scene.tank.length * scene.fluid.depth, rel=1e-9)
+    assert abs(volume(last) / volume(first) - 1.0) < 0.002
+    # The total mass is rho0 times the still volume, less the hydrostatic compression (< 1 %).
     expected = scene.fluid.density * scene.tank.length * scene.fluid.depth
-    assert abs(total / expected - 1.0) < 0.01  # hydrostatic compression is < 1 %
+    assert 0.0 < init.mass.sum() / expected - 1.0 < 0.01
 
 
 def test_free_sloshing_period_matches_linear_theory(tmp_path):

@@ -4,7 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxslosh.kernels import SUPPORT, kernel, kernel_dwdr, kernel_from_r2, kernel_gradient
+from jaxslosh.sph.kernels import SUPPORT, kernel, kernel_dwdr, kernel_from_r2, kernel_gradient
 
 
 def test_kernel_integrates_to_one():

@@ -19,8 +19,8 @@ from jaxslosh.modal import (
     solve_modal,
 )
 from jaxslosh.motion import Motion, ramp_factor
-from jaxslosh.potential import solve_wall_potential
-from jaxslosh.records import compare, load_record, resolve_record
+from jaxslosh.output.records import compare, load_record, resolve_record
+from jaxslosh.sph.potential import solve_wall_potential
 
 CONFIGS = Path(__file__).parents[1] / "configs"
 

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from helpers import make_scene
-from jaxslosh.integrate import make_system
-from jaxslosh.neighbors import BUILDERS, default_builder
+from jaxslosh.sph.integrate import make_system
+from jaxslosh.sph.neighbors import BUILDERS, default_builder
 
 
 def _system(builder):
@@ -58,15 +58,18 @@ def test_neighbor_list_contains_every_interacting_pair(builder):
     assert _brute_pairs(pos2, ns.cutoff) <= _pairs_from_list(nbrs2.idx, n)
 
     # Move by more than skin / 2: rebuilt, and exact within cutoff + skin again.
+    # The random move crowds some particles: a list with twice the slots has room for them,
+    # so the rebuild must not overflow and the check below always runs.
     big = jnp.asarray(rng.uniform(-1, 1, (nf, 2)) * 1.5 * ns.skin)
     pos3 = system.all_positions(system.initial_position + big)
-    nbrs3 = jax.jit(ns.update)(pos3, nbrs)
+    roomy = ns.allocate(pos, 2 * int(nbrs.idx.shape[1]))
+    nbrs3 = jax.jit(ns.update)(pos3, roomy)
     assert not np.array_equal(np.asarray(nbrs3.reference_position),
                               np.asarray(nbrs.reference_position))
-    if not bool(nbrs3.did_buffer_overflow):
-        listed3 = _pairs_from_list(nbrs3.idx, n)
-        assert _brute_pairs(pos3, ns.cutoff) <= listed3
-        assert listed3 <= _brute_pairs(pos3, ns.cutoff + ns.skin + 1e-12)
+    assert not bool(nbrs3.did_buffer_overflow)
+    listed3 = _pairs_from_list(nbrs3.idx, n)
+    assert _brute_pairs(pos3, ns.cutoff) <= listed3
+    assert listed3 <= _brute_pairs(pos3, ns.cutoff + ns.skin + 1e-12)
 
 
 @pytest.mark.parametrize("builder", BUILDERS)

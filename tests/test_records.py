@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from jaxslosh.records import RecordError, compare, load_record, resolve_record
+from jaxslosh.output.records import RecordError, compare, load_record, resolve_record
 
 
 def test_shipped_record_is_sorted_and_deduplicated():

@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 
 from helpers import make_scene
-from jaxslosh.checkpoint import load_checkpoint
-from jaxslosh.io import load_results
+from jaxslosh.engine.checkpoint import load_checkpoint
+from jaxslosh.output.results import load_results
 from jaxslosh.scene import scene_to_toml
 
 SERIES = ("probes/elevation", "sensors/pressure", "sensors/peak_pressure", "health/max_speed",
@@ -136,8 +136,8 @@ def test_checkpoint_is_replaced_atomically(tmp_path):
     temporary file and renames it."""
     import jax.numpy as jnp
 
-    from jaxslosh.checkpoint import save_checkpoint
-    from jaxslosh.integrate import make_system
+    from jaxslosh.engine.checkpoint import save_checkpoint
+    from jaxslosh.sph.integrate import make_system
 
     sys_ = make_system(make_scene())
     state, nbrs = sys_.init()

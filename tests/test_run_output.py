@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import jaxslosh
-from jaxslosh.io import load_results
+from jaxslosh.output.results import load_results
 
 CONFIG = Path(__file__).parents[1] / "configs" / "faltinsen_T1.3.toml"
 # dx = 0.05 (~400 fluid particles), 0.4 s: seconds, enough to exercise every output path.
@@ -86,7 +86,7 @@ def test_sensor_reads_hydrostatic_pressure_at_start(cli_run):
 def test_overflow_is_recovered_and_changes_nothing(tmp_path, when):
     import jax.numpy as jnp
 
-    from jaxslosh.driver import make_simulation
+    from jaxslosh.studies.run import make_simulation
 
     # skin 0.5 dx: with the list radius it gives, the crowding of the first 0.4 s outgrows the
     # still lattice's densest row (with the default 0.35 it takes longer).
@@ -119,7 +119,10 @@ def test_blow_up_stops_with_step_time_and_cause_and_keeps_the_data(tmp_path):
                  "surge.amplitude": 0.25, "surge.frequency_ratio": 1.0, "numerics.cfl": 0.5,
                  "tank.ceiling": True}
     scene = jaxslosh.load_scene(CONFIG, overrides)
-    with pytest.raises(jaxslosh.SimulationError, match=r"step \d+, t = [\d.]+ s: density") as e:
+    # It stops at the first of the health rules it breaks (jaxslosh.engine.health): the
+    # density error, or the effective CFL number dt (c0 + |v|) / h past the edge 0.5.
+    with pytest.raises(jaxslosh.SimulationError,
+                       match=r"step \d+, t = [\d.]+ s: (density|the effective CFL)") as e:
         jaxslosh.run(scene, out=tmp_path, progress=False, plot=False)
     res = load_results(tmp_path)
     assert res.status.startswith("failed: step")
@@ -128,7 +131,7 @@ def test_blow_up_stops_with_step_time_and_cause_and_keeps_the_data(tmp_path):
     assert abs(res.probe_time[-1] - t_fail) < 1e-9 and len(res.probe_time) > 10
     assert np.all(np.isfinite(res.elevation))
     # The message points to the last good checkpoint: a healthy state before the failure.
-    from jaxslosh.checkpoint import load_checkpoint
+    from jaxslosh.engine.checkpoint import load_checkpoint
 
     assert f"last good checkpoint is {tmp_path / 'checkpoint.h5'}" in str(e.value)
     ckpt = load_checkpoint(tmp_path)
@@ -143,7 +146,8 @@ def test_runaway_neighbour_growth_stops_with_its_cause(tmp_path, monkeypatch):
     growth at all over the first capacity, with the capacity that overflows at t = 0.1 s."""
     import jax.numpy as jnp
 
-    from jaxslosh import driver
+    from jaxslosh.engine import host
+    from jaxslosh.studies import run as driver
 
     scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": 0.05, "run.duration": 0.4,
                                          "numerics.dtype": "float64", "numerics.skin": 0.5})
@@ -151,7 +155,7 @@ def test_runaway_neighbour_growth_stops_with_its_cause(tmp_path, monkeypatch):
     pos = system.all_positions(system.initial_position)
     nbrs = system.neighbors.allocate(pos)
     capacity = int(jnp.max(jnp.sum(nbrs.idx < pos.shape[0], axis=1)))
-    monkeypatch.setattr(driver, "MAX_NEIGHBOR_GROWTH", 1.0)
+    monkeypatch.setattr(host, "MAX_NEIGHBOR_GROWTH", 1.0)
     with pytest.raises(jaxslosh.SimulationError, match=r"step \d+, t = .*clumping") as e:
         jaxslosh.run(scene, out=tmp_path, progress=False, plot=False,
                      neighbor_capacity=capacity)

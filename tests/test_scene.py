@@ -1,5 +1,6 @@
 """Scene validation: every bad field fails before compute with one line naming it."""
 
+import dataclasses
 import subprocess
 import sys
 from pathlib import Path
@@ -62,9 +63,11 @@ def test_shipped_configs_load_and_round_trip(path, tmp_path):
     scene = load_scene(path)
     again = tmp_path / "again.toml"
     again.write_text(scene_to_toml(scene))
-    assert load_scene(again).replace(**{}) == load_scene(again)
     back = load_scene(again)
-    assert back.tank == scene.tank and back.numerics == scene.numerics and back.surge == scene.surge
+    # Every table and key survives the round trip (only the source path differs), and
+    # writing the reloaded scene gives the same TOML again.
+    assert dataclasses.replace(back, source=scene.source) == scene
+    assert scene_to_toml(back) == scene_to_toml(scene)
 
 
 def test_overrides_replace_the_alternative_keys():

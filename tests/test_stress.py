@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import jaxslosh
-from jaxslosh.io import load_results
+from jaxslosh.output.results import load_results
 
 CONFIG = Path(__file__).parents[1] / "configs" / "stress" / "resonance.toml"
 
@@ -51,7 +51,7 @@ def test_energy_budget_closes(resonance):
     scale = np.abs(work).max()
     assert scale > 1.0                                # J/m: the tank does work on the liquid
     # d(KE + PE)/dt = P_tank + P_pressure - D holds exactly for the semi-discrete equations
-    # (jaxslosh/energy.py): what is left is the leap-frog error, O(dt^2) over the run.
+    # (jaxslosh/sph/energy.py): what is left is the leap-frog error, O(dt^2) over the run.
     assert np.abs(e["integration_error"]).max() < 1e-3 * scale
     # Artificial viscosity only dissipates: D(t) never decreases.
     assert np.all(np.diff(e["dissipation"]) >= -1e-9 * scale)

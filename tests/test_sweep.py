@@ -13,8 +13,8 @@ import pytest
 
 import jaxslosh
 from helpers import make_scene_dict
-from jaxslosh.batch import SweepError, group_cases
 from jaxslosh.scene import SceneError, scene_from_dict, sweep_cases
+from jaxslosh.studies.sweep import SweepError, group_cases
 
 ROOT = Path(__file__).parents[1]
 COUPLED = ROOT / "configs" / "cuiliu_coupled.toml"

@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 
 import jaxslosh
-from jaxslosh.records import compare, load_record, resolve_record
+from jaxslosh.output.records import compare, load_record, resolve_record
 
 CONFIG = Path(__file__).parents[1] / "configs" / "faltinsen_T1.3.toml"
 

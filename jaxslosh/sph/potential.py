@@ -5,7 +5,7 @@ on the tank walls and Phi = 0 on the free surface.
 
 discretised by finite volumes on the cells ((i + 1/2) sx, (k + 1/2) sz) of the particle
 lattice (the cell centres are the particles' initial positions) and solved with a sparse
-direct solver. Used for the impulsive start of a run (:mod:`jaxslosh.particles`) and for the
+direct solver. Used for the impulsive start of a run (:mod:`jaxslosh.sph.particles`) and for the
 rotation potential of the modal pitch pressure (:mod:`jaxslosh.modal`).
 """
 

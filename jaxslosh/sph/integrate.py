@@ -24,9 +24,17 @@ acoustic modes blow up in still water above CFL ~ 0.1; this form ran stably up t
 (measured on the Faltinsen scene), which is therefore the limit above which a fixed
 numerics.dt is rejected.
 
-The time step is fixed for a run: dt = cfl h / (c0 + sqrt(g d)), also bounded by the force
-condition dt <= cfl sqrt(h / a_max) with a_max the largest frame acceleration, then shortened
-so that a whole number of steps fits each output interval.
+Order: the (r, v) kicks and drift are velocity Verlet, but the density drifts with the rate
+at the end-of-step positions (an endpoint rule), so the scheme is first order in dt overall:
+measured on a surged tank (tests/test_time_step.py), velocity errors fall as dt^2 and position
+errors as dt^1.0-1.2 when dt is halved below the stability limit.
+
+The time step is fixed for a run (:mod:`jaxslosh.sph.timestep`): dt = cfl h / (c0 + sqrt(g d)),
+also bounded by the force condition dt <= cfl sqrt(h / a_max) with a_max the largest frame
+acceleration, then shortened so that a whole number of steps fits each output interval. The
+flow a run meets is held to the same stability edge at every output
+(:mod:`jaxslosh.engine.health`: the effective CFL number with the particles' own speed, and
+the force number with their own acceleration).
 """
 
 from __future__ import annotations
@@ -37,10 +45,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxslosh import particles
-from jaxslosh.boundaries import sensor_pressure
-from jaxslosh.energy import EnergyTally, power_terms
-from jaxslosh.forces import (
+from jaxslosh.motion import Motion, body_force, make_motion
+from jaxslosh.scene import Scene
+from jaxslosh.sph import particles
+from jaxslosh.sph.boundaries import sensor_pressure
+from jaxslosh.sph.energy import EnergyTally, power_terms
+from jaxslosh.sph.forces import (
     SPHParams,
     balsara_switch,
     continuity_rate,
@@ -52,10 +62,8 @@ from jaxslosh.forces import (
     sound_speed_at,
     velocity_gradients,
 )
-from jaxslosh.motion import Motion, body_force, make_motion
-from jaxslosh.neighbors import NeighborSearch, make_neighbor_search
-from jaxslosh.scene import Scene
-from jaxslosh.timestep import STABLE_CFL, default_time_step, time_step_limit
+from jaxslosh.sph.neighbors import NeighborSearch, make_neighbor_search
+from jaxslosh.sph.timestep import STABLE_CFL, default_time_step, time_step_limit
 
 __all__ = ["SPHState", "SPHSystem", "make_system", "time_step_limit", "default_time_step",
            "STABLE_CFL"]
@@ -93,7 +101,7 @@ class SPHSystem:
     wall_position: jax.Array       # (Nw, 2)
     wall_volume: float             # m^2 per wall particle (per m of breadth)
     neighbors: NeighborSearch = field(repr=False)
-    energy_budget: bool = False    # keep the energy budget (jaxslosh.energy) in the state
+    energy_budget: bool = False    # keep the energy budget (jaxslosh.sph.energy) in the state
 
     @property
     def n_fluid(self) -> int:
@@ -286,7 +294,7 @@ def make_params(scene: Scene, dtype) -> SPHParams:
 
 def make_system(scene: Scene, energy_budget: bool | None = None) -> SPHSystem:
     """Build the particle system of a (validated) scene. ``energy_budget`` (default: the
-    scene's run.energy_budget) keeps the integrals of :mod:`jaxslosh.energy` in the state."""
+    scene's run.energy_budget) keeps the integrals of :mod:`jaxslosh.sph.energy` in the state."""
     dtype = jnp.dtype(scene.numerics.dtype)
     params = make_params(scene, dtype)
     fluid = particles.initial_fluid(scene)

@@ -54,11 +54,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxslosh.motion import Motion, make_motion
+from jaxslosh.runtime import with_float64
 from jaxslosh.scene import Scene
 
 __all__ = ["ModalBasis", "modal_basis", "ModalSolution", "solve_modal", "probe_elevation",
            "wall_elevation", "sensor_pressure", "closed_form_surge", "damping_ratios",
-           "run_modal", "choose_model"]
+           "run_modal", "choose_model", "output_times", "LINEAR_STEEPNESS",
+           "SECOND_ORDER_STEEPNESS", "HEADROOM_FRACTION"]
 
 
 @dataclass(frozen=True)
@@ -102,7 +104,7 @@ def _scene_basis(scene: Scene) -> ModalBasis:
                        scene.modal_settings.modes)
 
 
-def _output_times(scene: Scene) -> np.ndarray:
+def output_times(scene: Scene) -> np.ndarray:
     """The output times (s) of a run: 0 to duration every output_interval."""
     n_out = int(round(scene.run.duration / scene.run.output_interval))
     return np.arange(n_out + 1) * scene.run.output_interval
@@ -132,6 +134,7 @@ def _rotation_height(scene: Scene) -> float:
     return scene.pitch_center[1] - scene.fluid.depth
 
 
+@with_float64
 def solve_modal(scene: Scene, times, damping=None, second_order: bool = False,
                 motion: Motion | None = None, rtol: float = 1e-10, atol: float = 1e-12
                 ) -> ModalSolution:
@@ -194,18 +197,21 @@ def _elevation_at(basis: ModalBasis, sol: ModalSolution, x):
     return linear + second
 
 
+@with_float64
 def probe_elevation(scene: Scene, sol: ModalSolution):
     """Elevation (T, P) in m at the scene's probes."""
     basis = _scene_basis(scene)
     return _elevation_at(basis, sol, np.asarray(scene.probes.x, float))
 
 
+@with_float64
 def wall_elevation(scene: Scene, sol: ModalSolution):
     """Elevation (T, 2) in m at the left and right walls (the linear crest)."""
     basis = _scene_basis(scene)
     return _elevation_at(basis, sol, np.array([0.0, scene.tank.length]))
 
 
+@with_float64
 def closed_form_surge(basis: ModalBasis, amplitude: float, sigma: float, t, start: str):
     """Closed-form zeta_n(t) (T, N) for undamped surge without ramp (PHYSICS_NOTES s.2).
 
@@ -227,7 +233,7 @@ def _rotation_potential(scene: Scene):
     Psi = 0 on the still surface; from the lattice Laplace solve, interpolated linearly."""
     from scipy.interpolate import RegularGridInterpolator
 
-    from jaxslosh.potential import solve_wall_potential
+    from jaxslosh.sph.potential import solve_wall_potential
 
     l, d = scene.tank.length, scene.fluid.depth
     nx = 120
@@ -243,6 +249,7 @@ def _rotation_potential(scene: Scene):
                                    grid, bounds_error=False, fill_value=None)
 
 
+@with_float64
 def sensor_pressure(scene: Scene, sol: ModalSolution, motion: Motion | None = None):
     """Linear pressure (T, S) in Pa at the scene's sensors (0 where above the free surface)."""
     points = np.asarray(scene.sensors.positions, float).reshape(-1, 2)
@@ -270,18 +277,20 @@ def sensor_pressure(scene: Scene, sol: ModalSolution, motion: Motion | None = No
     return jnp.where(zp[None, :] > surface, 0.0, p)
 
 
+@with_float64
 def run_modal(scene: Scene, out: str | Path | None = None, progress: bool = True,
               plot: bool = True, choice: dict | None = None):
     """Run the linear or second-order model of a scene; writes ``out/results.h5`` (the SPH
-    layout, without particle data) and the plot. Returns the :class:`~jaxslosh.io.Results`."""
+    layout, without particle data) and the plot. Returns the
+    :class:`~jaxslosh.output.results.Results`."""
     from jaxslosh import __version__
-    from jaxslosh.io import ResultsWriter, load_results
+    from jaxslosh.output.results import ResultsWriter, load_results
     from jaxslosh.scene import scene_to_toml
 
     model = scene.model if choice is None else choice["model"]
     out = Path(out) if out is not None else Path("runs") / scene.name
     t_start = wallclock.perf_counter()
-    times = _output_times(scene)
+    times = output_times(scene)
     n_out = len(times) - 1
     motion = make_motion(scene)
     sol = solve_modal(scene, times, second_order=(model == "second_order"), motion=motion)
@@ -301,7 +310,7 @@ def run_modal(scene: Scene, out: str | Path | None = None, progress: bool = True
         print(f"{scene.name}: {model} modal theory, {scene.modal_settings.modes} odd modes, "
               f"{n_out} outputs in {wall:.2f} s")
     if plot:
-        from jaxslosh.plot import plot_results
+        from jaxslosh.output.plot import plot_results
 
         plot_results(out)
     return load_results(out)
@@ -322,6 +331,7 @@ SECOND_ORDER_STEEPNESS = 0.55
 HEADROOM_FRACTION = 0.8
 
 
+@with_float64
 def choose_model(scene: Scene) -> dict:
     """Pick the cheapest adequate model from the modal solutions, before any SPH runs.
 
@@ -334,7 +344,7 @@ def choose_model(scene: Scene) -> dict:
     linear otherwise. Returns {"model", "reason", "crest", "steepness", "headroom",
     "detuning", "beat_period"}.
     """
-    times = _output_times(scene)
+    times = output_times(scene)
     linear = solve_modal(scene, times, rtol=1e-8, atol=1e-10)
     second = solve_modal(scene, times, second_order=True, rtol=1e-8, atol=1e-10)
     amplitude = float(np.max(np.abs(np.asarray(wall_elevation(scene, linear)))))

@@ -14,7 +14,7 @@ column, and liquid stuck to the ceiling, are not counted; a single stray particl
 the reading (unlike "the highest particle"). The reading is differentiable in the particle
 positions almost everywhere.
 
-Pressure sensor: eq. (17) at the sensor point (see :mod:`jaxslosh.boundaries`), from all fluid
+Pressure sensor: eq. (17) at the sensor point (see :mod:`jaxslosh.sph.boundaries`), from all fluid
 particles within 3h; 0 Pa when dry.
 """
 
@@ -25,9 +25,9 @@ from dataclasses import dataclass
 import jax.numpy as jnp
 import numpy as np
 
-from jaxslosh.boundaries import sensor_pressure
-from jaxslosh.kernels import SUPPORT, kernel_from_r2
 from jaxslosh.motion import body_force
+from jaxslosh.sph.boundaries import sensor_pressure
+from jaxslosh.sph.kernels import SUPPORT, kernel_from_r2
 
 __all__ = ["ProbeGeometry", "make_probes", "probe_elevation", "sensor_readings"]
 

@@ -42,6 +42,12 @@ __all__ = [
     "scene_from_dict",
     "scene_to_toml",
     "natural_frequency",
+    "scene_to_dict",
+    "parse_override",
+    "reference_markdown",
+    "MODELS",
+    "PARTICLE_MODELS",
+    "SWEEP_MODES",
 ]
 
 
@@ -714,7 +720,7 @@ def _check_numerics(s: Scene) -> None:
                     "are supported")
     if num.sound_speed is not None and num.mach is not None:
         raise _fail("numerics.sound_speed", "give sound_speed or mach, not both")
-    from jaxslosh.timestep import time_step_limit  # local import: no cycle at module load
+    from jaxslosh.sph.timestep import time_step_limit  # local import: no cycle at module load
 
     limit = time_step_limit(s)
     if num.dt is not None and num.dt > limit * (1 + 1e-9):

@@ -1,7 +1,7 @@
 """Checkpoints of a running SPH simulation: DIR/checkpoint.h5, written atomically.
 
 A checkpoint holds everything a run needs to continue exactly where it was: the
-:class:`~jaxslosh.integrate.SPHState` (positions, velocities, densities, the rates of the
+:class:`~jaxslosh.sph.integrate.SPHState` (positions, velocities, densities, the rates of the
 current step, the step count and the energy-budget integrals), the neighbour list (indices,
 reference positions and its static capacities, so the continued run rebuilds at the same
 steps and sums every pair in the same order), every output row written so far (so

@@ -49,8 +49,8 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 
-from jaxslosh.forces import SPHParams
 from jaxslosh.motion import Motion
+from jaxslosh.sph.forces import SPHParams
 
 __all__ = ["EnergyTally", "PowerTerms", "ENERGY_SERIES", "power_terms", "energies",
            "compression_energy"]
@@ -74,7 +74,7 @@ class PowerTerms:
 @dataclass(frozen=True)
 class EnergyTally:
     """Time integrals since t = 0 (J/m) and the powers at the current step (for the
-    trapezoidal rule). Part of the :class:`~jaxslosh.integrate.SPHState` of a run that keeps
+    trapezoidal rule). Part of the :class:`~jaxslosh.sph.integrate.SPHState` of a run that keeps
     an energy budget."""
 
     power: PowerTerms

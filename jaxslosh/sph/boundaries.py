@@ -23,8 +23,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from jaxslosh.forces import row_sums
-from jaxslosh.kernels import kernel_from_r2
+from jaxslosh.sph.forces import row_sums
+from jaxslosh.sph.kernels import kernel_from_r2
 
 __all__ = ["lattice_spacing", "wall_particles", "sensor_pressure"]
 

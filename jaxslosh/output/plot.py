@@ -12,8 +12,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jaxslosh.io import load_results  # noqa: E402
-from jaxslosh.records import compare, load_record, resolve_record  # noqa: E402
+from jaxslosh.output.records import compare, load_record, resolve_record  # noqa: E402
+from jaxslosh.output.results import load_results  # noqa: E402
 
 __all__ = ["plot_results", "plot_sweep", "record_of"]
 
@@ -120,7 +120,7 @@ def plot_sweep(run_dir: str | Path, out: str | Path | None = None, probe: int = 
 def plot_calibration(out_dir: str | Path) -> list[Path]:
     """Plot ``out_dir/calibration.h5``: ``loss.png`` (misfit and parameters against the
     iteration) and ``probe.png`` (the record with the probe series before and after)."""
-    from jaxslosh.io import load_calibration
+    from jaxslosh.output.results import load_calibration
 
     cal = load_calibration(out_dir)
     out_dir = cal["path"].parent

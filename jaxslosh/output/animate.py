@@ -21,7 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib import animation  # noqa: E402
 
-from jaxslosh.io import SweepResults, load_results  # noqa: E402
+from jaxslosh.output.results import SweepResults, load_results  # noqa: E402
 
 __all__ = ["animate", "COLORS"]
 

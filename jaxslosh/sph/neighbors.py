@@ -40,7 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax_md import partition, space
 
-from jaxslosh.kernels import SUPPORT
+from jaxslosh.sph.kernels import SUPPORT
 
 __all__ = ["NeighborSearch", "make_neighbor_search", "BUILDERS", "default_builder"]
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import jax
 import jax.numpy as jnp
 
-from jaxslosh.kernels import kernel_gradient_factor
+from jaxslosh.sph.kernels import kernel_gradient_factor
 
 __all__ = ["SPHParams", "PairGeometry", "pair_geometry", "pressure_from_density",
            "density_from_pressure", "sound_speed_at", "velocity_gradients", "continuity_rate",

@@ -60,7 +60,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxslosh.records import load_record
+from jaxslosh.engine.health import (
+    MAX_NEIGHBOR_GROWTH,
+    SimulationError,
+    clumping_message,
+    grown_capacity,
+    health_failure,
+)
+from jaxslosh.engine.program import case_inputs, make_simulation, rebalanced
+from jaxslosh.output.records import load_record
+from jaxslosh.runtime import float64, with_float64
 from jaxslosh.scene import Scene, SceneError
 
 __all__ = ["CALIBRATABLE", "CalibrationError", "CalibrationResult", "Misfit", "calibrate",
@@ -143,11 +152,13 @@ class Misfit:
     _state: dict = field(repr=False, default_factory=dict)
 
     def value_and_grad(self, values) -> tuple[float, np.ndarray, dict]:
-        return self._state["value_and_grad"](np.asarray(values, float))
+        with float64():
+            return self._state["value_and_grad"](np.asarray(values, float))
 
     def value(self, values) -> float:
         """L (m^2) only (a forward run)."""
-        return self._state["value"](np.asarray(values, float))
+        with float64():
+            return self._state["value"](np.asarray(values, float))
 
 
 def _window_points(record_time, record_elevation, window, t_model_end):
@@ -172,68 +183,46 @@ def sph_series_fn(sim, names: tuple[str, ...], n_outputs: int, probe: int,
     """The probe series of an SPH simulation as a function of parameter values:
     ``series(values (K,), nbrs) -> (elevation (n_outputs + 1,) in m at t = 0, dt_out, ...,
     info)``, differentiable in ``values``; ``nbrs`` is a neighbour list of the initial
-    positions. Checkpointed per output interval (module docstring). With
-    ``segment_outputs`` the derivative is truncated every that many outputs (the state at a
-    segment's start is held constant in the derivative; the values are unchanged)."""
-    from jaxslosh.forces import GAMMA, pressure_from_density
-    from jaxslosh.probes import probe_elevation
+    positions. The engine's gradient mode
+    (:meth:`jaxslosh.engine.program.Simulation.gradient_series`): checkpointed per output
+    interval, truncated every ``segment_outputs`` outputs (module docstring). ``info`` holds
+    the list's overflow flag and the health rows of every output
+    (:mod:`jaxslosh.engine.health`), for the same stops as a forward run."""
+    start = case_inputs(sim.scene, sim.system)
 
-    system = sim.system
-    base = system.params
-    hydrostatic = pressure_from_density(system.initial_density, base)   # Pa, at t = 0
-    cell_volume = system.fluid_mass / system.initial_density             # m^2
-    steps = system.steps_per_output
-    seg = n_outputs if not segment_outputs else min(int(segment_outputs), n_outputs)
-    n_segments = -(-n_outputs // seg)
+    def measure(inputs, state):
+        return sim.elevation(inputs, state)[probe]
 
     def series(values, nbrs0):
-        values = jnp.asarray(values, system.dtype)
+        values = jnp.asarray(values, sim.system.dtype)
         params = dataclasses.replace(
-            base, **{_SPH_FIELD[n]: values[i] for i, n in enumerate(names)})
-        sys = system
+            start.params, **{_SPH_FIELD[n]: values[i] for i, n in enumerate(names)})
         if "numerics.sound_speed" in names:
             # Hydrostatic start of the new equation of state, inverse of eq. (16).
-            rho = params.rho0 * (1.0 + hydrostatic / params.tait_b) ** (1.0 / GAMMA)
-            sys = dataclasses.replace(system, initial_density=rho, fluid_mass=rho * cell_volume)
-
-        def measure(state):
-            volume = sys.fluid_mass / state.density
-            return probe_elevation(sim.probe_geometry, state.position, volume)[probe]
-
-        def interval(carry, _):
-            def body(c, _):
-                s, nb = c
-                s2, nb2 = sys.step(s, nb, params)
-                return (s2, nb2), jnp.any(nb2.reference_position != nb.reference_position)
-
-            state, nbrs, rebuilds, worst = carry
-            (state, nbrs), rebuilt = jax.lax.scan(body, (state, nbrs), None, length=steps)
-            worst = jnp.maximum(worst, jnp.max(jnp.abs(state.density / params.rho0 - 1.0)))
-            return (state, nbrs, rebuilds + jnp.sum(rebuilt, dtype=jnp.int32), worst), \
-                measure(state)
-
-        def segment(carry, _):
-            state, *rest = carry
-            if seg < n_outputs:   # truncated adjoint: the segment's start is held
-                state = jax.lax.stop_gradient(state)
-            return jax.lax.scan(jax.checkpoint(interval, prevent_cse=False),
-                                (state, *rest), None, length=seg)
-
-        state0, nbrs = sys.init(params, nbrs0)
-        carry = (state0, nbrs, jnp.zeros((), jnp.int32), jnp.zeros((), system.dtype))
-        (state, nbrs, rebuilds, worst), elevation = jax.lax.scan(segment, carry, None,
-                                                                 length=n_segments)
-        elevation = jnp.concatenate([measure(state0)[None],
-                                     elevation.reshape(-1)[:n_outputs]])
-        finite = (jnp.all(jnp.isfinite(state.position)) & jnp.all(jnp.isfinite(state.velocity))
-                  & jnp.all(jnp.isfinite(state.density)))
-        info = dict(overflow=nbrs.did_buffer_overflow, rebuilds=rebuilds,
-                    max_density_error=worst, finite=finite)
-        return elevation, info
+            inputs = rebalanced(start, params)
+        else:
+            inputs = dataclasses.replace(start, params=params)
+        state0 = sim.init(inputs, nbrs0)
+        _, nbrs, rows = sim.gradient_series(inputs, state0, nbrs0, n_outputs, measure,
+                                            segment_outputs)
+        elevation = jnp.concatenate([measure(inputs, state0)[None], rows.pop("measure")])
+        return elevation, dict(overflow=nbrs.did_buffer_overflow, health=rows)
 
     return series
 
 
+def _stop_if_unhealthy(sim, info) -> None:
+    """Raise the :class:`~jaxslosh.engine.health.SimulationError` a forward run of the same
+    scene gives, if the misfit's run went bad."""
+    health = {k.removeprefix("health/"): np.asarray(v) for k, v in info["health"].items()}
+    n = len(health["finite"])
+    steps = sim.system.steps_per_output * (np.arange(n) + 1)
+    failure = health_failure(health, steps * sim.system.dt, steps)
+    if failure is not None:
+        raise SimulationError(failure[1])
+
+
+@with_float64
 def sph_misfit(scene: Scene, record_time, record_elevation, names: tuple[str, ...],
                window: tuple[float, float], neighbor_capacity: int | None = None,
                probe: int | None = None, segment: float | None = DEFAULT_SEGMENT) -> Misfit:
@@ -241,8 +230,6 @@ def sph_misfit(scene: Scene, record_time, record_elevation, names: tuple[str, ..
     [0, t1]; ``neighbor_capacity`` sets the initial slots per particle (default: those of the
     still lattice, grown on overflow). ``segment`` (s) truncates the adjoint every that many
     seconds (None or 0: the exact derivative of the whole run; module docstring)."""
-    from jaxslosh.driver import _grown, make_simulation
-
     t1 = window[1]
     run = scene.run
     n_outputs = int(math.ceil(t1 / run.output_interval - 1e-9))
@@ -278,18 +265,27 @@ def sph_misfit(scene: Scene, record_time, record_elevation, names: tuple[str, ..
                                        f"the stability limit {c_max:.3g} m/s of the fixed dt")
         return values
 
+    base_capacity = int(state["nbrs"].max_occupancy)
+
     def _call(fn, values):
         while True:
             out = jax.device_get(fn(_checked(values), state["nbrs"]))
             info = out[1] if fn is value_fn else out[0][1]
             if not bool(info["overflow"]):
+                _stop_if_unhealthy(sim, info)
                 return out
-            state["nbrs"] = sim.system.neighbors.allocate(start, _grown(state["nbrs"]))
+            capacity = int(state["nbrs"].max_occupancy)
+            if grown_capacity(capacity) > MAX_NEIGHBOR_GROWTH * base_capacity:
+                steps = n_outputs * sim.system.steps_per_output
+                raise SimulationError(clumping_message(base_capacity, capacity, 0,
+                                                       sim.system.dt, steps))
+            state["nbrs"] = sim.system.neighbors.allocate(start, grown_capacity(capacity))
 
     def value_and_grad(values):
         (value, info), grad = _call(grad_fn, values)
-        info = {k: np.asarray(v) for k, v in info.items()}
-        info["neighbor_capacity"] = int(state["nbrs"].max_occupancy)
+        info = dict(rebuilds=int(np.sum(info["health"]["health/rebuilds"])),
+                    max_density_error=float(np.max(info["health"]["health/max_density_error"])),
+                    neighbor_capacity=int(state["nbrs"].max_occupancy))
         return float(value), np.asarray(grad, float), info
 
     def value(values):
@@ -303,13 +299,14 @@ def sph_misfit(scene: Scene, record_time, record_elevation, names: tuple[str, ..
 
 def _max_sound_speed(sim) -> float:
     """The largest c0 (m/s) for which the fixed dt stays within the CFL limit 0.5."""
-    from jaxslosh.integrate import STABLE_CFL
+    from jaxslosh.sph.integrate import STABLE_CFL
 
     sc = sim.scene
     return STABLE_CFL * sc.smoothing_length / sim.system.dt - math.sqrt(
         sc.fluid.gravity * sc.fluid.depth)
 
 
+@with_float64
 def modal_misfit(scene: Scene, record_time, record_elevation, window: tuple[float, float],
                  probe: int | None = None) -> Misfit:
     """The :class:`Misfit` of a modal scene (model "linear" or "second_order") in its damping
@@ -343,6 +340,7 @@ def modal_misfit(scene: Scene, record_time, record_elevation, window: tuple[floa
                   record_elevation=eta_rec, window=window, times=times, _state=state)
 
 
+@with_float64
 def make_misfit(scene: Scene, record: str | Path | None, names, window=None,
                 neighbor_capacity: int | None = None,
                 segment: float | None = DEFAULT_SEGMENT) -> Misfit:
@@ -371,7 +369,7 @@ def _probe_index(scene: Scene, probe: int | None = None) -> int:
 
 
 def _record_path(scene: Scene, record) -> Path:
-    from jaxslosh.records import resolve_record
+    from jaxslosh.output.records import resolve_record
 
     if record is None:
         if scene.record is None or not scene.record.file:
@@ -425,6 +423,7 @@ class CalibrationResult:
     out: Path | None
 
 
+@with_float64
 def calibrate(scene: Scene, record: str | Path | None = None,
               params=("numerics.alpha",), window: tuple[float, float] | None = None,
               iterations: int = 10, learning_rate: float = 0.25, out: str | Path | None = None,
@@ -435,17 +434,18 @@ def calibrate(scene: Scene, record: str | Path | None = None,
     ``iterations`` Adam steps on log p (step ``learning_rate`` in log units).
 
     Writes ``out/calibration.h5`` (default ``runs/<name>_calibration/``; layout in
-    :func:`jaxslosh.io.write_calibration`), and with ``evaluate`` the full-length runs of the
+    :func:`jaxslosh.output.results.write_calibration`), and with ``evaluate`` the full-length
+    runs of the
     starting and calibrated scenes (``out/before``, ``out/after``) with RMS error and
     correlation on the fitting window and on the held-out rest of the record, and the PNGs
     ``out/loss.png`` and ``out/probe.png``. ``segment`` (s) truncates the SPH adjoint every
     that many seconds (0 or None: exact; see the module docstring). Bad input raises
     :class:`CalibrationError` (or :class:`~jaxslosh.scene.SceneError`,
-    :class:`~jaxslosh.records.RecordError`) before any compute.
+    :class:`~jaxslosh.output.records.RecordError`) before any compute.
     """
     import optax
 
-    from jaxslosh.io import write_calibration
+    from jaxslosh.output.results import write_calibration
 
     parsed = [parse_param(p) if isinstance(p, str) else p for p in params]
     names = tuple(n for n, _ in parsed)
@@ -530,7 +530,7 @@ def calibrate(scene: Scene, record: str | Path | None = None,
                       runs={label: ev for label, ev in (("before", before), ("after", after))
                             if ev is not None})
     if evaluate:
-        from jaxslosh.plot import plot_calibration
+        from jaxslosh.output.plot import plot_calibration
 
         for png in plot_calibration(out):
             say(f"wrote {png}")
@@ -558,8 +558,8 @@ def _evaluate(scene: Scene, out: Path, record, window, progress: bool) -> dict:
     """Full-length forward run (the driver's; at least to the window's end): its probe series
     (``time``, ``elevation``), ``run_dir``, final ``neighbor_capacity``, and RMS error and
     correlation on the window and on the held-out rest of the record."""
-    from jaxslosh.driver import run
-    from jaxslosh.records import compare
+    from jaxslosh.output.records import compare
+    from jaxslosh.studies.run import run
 
     if scene.run.duration < window[1]:
         scene = scene.replace(**{"run.duration": window[1]})

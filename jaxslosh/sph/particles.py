@@ -28,11 +28,11 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
-from jaxslosh.boundaries import lattice_spacing, wall_particles
-from jaxslosh.forces import GAMMA
 from jaxslosh.motion import make_motion
-from jaxslosh.potential import solve_wall_potential
 from jaxslosh.scene import Scene
+from jaxslosh.sph.boundaries import lattice_spacing, wall_particles
+from jaxslosh.sph.forces import GAMMA
+from jaxslosh.sph.potential import solve_wall_potential
 
 __all__ = ["FluidInit", "initial_fluid", "walls", "impulsive_velocity"]
 

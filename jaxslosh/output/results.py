@@ -22,8 +22,11 @@ Layout (SI units; T output times, P probes, S sensors, Nf fluid and Nw wall part
                                layer) or out of the computational domain
     health/finite     (T,)     1 if every position, velocity and density is finite
     health/rebuilds   (T,)     neighbour-list rebuilds in the interval ending at that time
+    health/max_acceleration (T,)  m/s^2, max |dv/dt| of the fluid particles
+    health/cfl_number (T,)     dt (c0 + max |v|) / h, the effective CFL number
+    health/force_number (T,)   dt sqrt(max |dv/dt| / h)
                                (SPH only: the modal models write no health group)
-    energy/<name>     (T,)     J/m, the energy budget of jaxslosh.energy (SPH with
+    energy/<name>     (T,)     J/m, the energy budget of jaxslosh.sph.energy (SPH with
                                run.energy_budget): kinetic, potential, compression,
                                tank_work, dissipation, pressure_work, residual,
                                integration_error
@@ -31,7 +34,7 @@ Layout (SI units; T output times, P probes, S sensors, Nf fluid and Nw wall part
                       pressure (Nf,) Pa; attrs time (s), step
     xdmf/vertices     (Nf, 1) particle indices (the Polyvertex topology of results.xdmf)
 
-results.xdmf beside it references the snapshots for ParaView (:mod:`jaxslosh.xdmf`).
+results.xdmf beside it references the snapshots for ParaView (:mod:`jaxslosh.output.xdmf`).
 """
 
 from __future__ import annotations
@@ -49,7 +52,8 @@ __all__ = ["ResultsWriter", "Results", "SweepWriter", "SweepResults", "load_resu
 
 # The health series every SPH run (and every case of a sweep) writes, one value per output.
 HEALTH_SERIES = ("max_density_error", "max_speed", "max_mach", "particles_outside",
-                 "particles_lost", "finite", "rebuilds")
+                 "particles_lost", "finite", "rebuilds", "max_acceleration", "cfl_number",
+                 "force_number")
 
 
 class _H5Writer:
@@ -140,23 +144,39 @@ class ResultsWriter(_H5Writer):
             _extend(ds, rows)
         self.file.flush()
 
-    def snapshot(self, time: float, step: int, **fields: np.ndarray) -> None:
-        """Particle fields at one time; rewrites results.xdmf (ParaView) to include it."""
-        from jaxslosh.xdmf import write_xdmf
+    @property
+    def n_rows(self) -> int:
+        """Output rows written so far."""
+        return int(self.file["probes/time"].shape[0])
+
+    def write(self, cases, row: int, times, rows: dict[str, np.ndarray]) -> None:
+        """The engine's writer interface (:mod:`jaxslosh.engine.host`) for one case: rows
+        (arrays (1, n, ...)) from output ``row`` on, which must follow the rows written."""
+        if row != self.n_rows:
+            raise ValueError(f"{self.path}: row {row} written after {self.n_rows} rows")
+        self.append(times, {k: np.asarray(v)[0] for k, v in rows.items()})
+
+    def set_case_status(self, case: int, status: str) -> None:
+        """A run's status is set when it is closed (:meth:`close`)."""
+
+    def snapshot(self, cases, row: int, time: float, step: int,
+                 fields: dict[str, np.ndarray]) -> None:
+        """Particle fields (arrays (1, Nf, ...)) at one time; rewrites results.xdmf
+        (ParaView) to include it."""
+        from jaxslosh.output.xdmf import write_xdmf
 
         g = self.file.create_group(f"snapshots/{self.n_snapshots:05d}")
         g.attrs["time"] = float(time)
         g.attrs["step"] = int(step)
         for k, v in fields.items():
-            g.create_dataset(k, data=np.asarray(v))
+            g.create_dataset(k, data=np.asarray(v)[0])
         if "xdmf/vertices" not in self.file and "position" in fields:
-            n = np.asarray(fields["position"]).shape[0]
+            n = np.asarray(fields["position"]).shape[1]
             self.file.create_dataset("xdmf/vertices",
                                      data=np.arange(n, dtype=np.int32).reshape(n, 1))
         self.n_snapshots += 1
         self.file.flush()
         write_xdmf(self.file)
-
 
 
 def _extend(ds, rows):
@@ -253,6 +273,8 @@ def load_results(path: str | Path) -> Results | SweepResults:
 #     probes/time (T,), probes/x (P,), probes/elevation (C, T, P)   NaN where not computed
 #     sensors/time (T,), sensors/position (S, 2), sensors/pressure (C, T, S)
 #     health/time (T,), health/<name> (C, T)                        (SPH only)
+#     sensors/peak_pressure, sensors/peak_time (C, T, S)  (SPH with sensors.peak_every_step)
+#     energy/time (T,), energy/<name> (C, T)             (SPH with run.energy_budget)
 #     cases/label (C,)        human-readable label of each case
 #     cases/<key> (C,)        the value of each swept key, e.g. cases/pitch.phase_deg
 #     cases/status (C,)       "pending" | "completed" | "failed: step N, t = T s: cause"
@@ -288,13 +310,12 @@ class SweepWriter(_H5Writer):
         f.create_dataset("sensors/position",
                          data=np.asarray(scene.sensors.positions, float).reshape(s, 2))
         nan = dict(dtype="f8", fillvalue=np.nan)
-        f.create_dataset("probes/elevation", shape=(n, t, p), chunks=(1, min(t, 4096), p) if p
-                         else None, **nan)
-        f.create_dataset("sensors/pressure", shape=(n, t, s), chunks=(1, min(t, 4096), s) if s
-                         else None, **nan)
+        self.n_cases, self.n_times = n, t
+        self._series("probes/elevation", (p,))
+        self._series("sensors/pressure", (s,))
         if health:
             for name in HEALTH_SERIES:
-                f.create_dataset(f"health/{name}", shape=(n, t), chunks=(1, min(t, 4096)), **nan)
+                self._series(f"health/{name}", ())
         text = h5py.string_dtype()
         c = f.create_group("cases")
         c.create_dataset("label", data=np.array([x.label for x in cases], dtype=object),
@@ -318,45 +339,92 @@ class SweepWriter(_H5Writer):
         f.create_group("snapshots")
         f.flush()
 
-    def write_rows(self, cases, row: int, series: dict[str, np.ndarray]) -> None:
-        """Rows ``row, row + 1, ...`` of the listed cases: arrays (len(cases), n, ...)."""
+    def _series(self, key: str, row_shape: tuple[int, ...]):
+        """The (C, T, ...) dataset of a time series (NaN until written), created at first
+        use; its group gets a ``time`` dataset."""
+        f = self.file
+        if key in f:
+            return f[key]
+        group = key.split("/")[0]
+        if f"{group}/time" not in f:
+            f.create_dataset(f"{group}/time", data=np.asarray(f["probes/time"]))
+        shape = (self.n_cases, self.n_times) + tuple(int(k) for k in row_shape)
+        chunks = (1, min(self.n_times, 4096)) + shape[2:] if 0 not in shape else None
+        return f.create_dataset(key, shape=shape, chunks=chunks, dtype="f8",
+                                fillvalue=np.nan)
+
+    @classmethod
+    def reopen(cls, path: Path) -> SweepWriter:
+        """Continue writing a sweep's results.h5 (``jaxslosh sweep --resume``): rows are
+        written by index, so what a resumed batch recomputes overwrites what it had."""
+        self = cls.__new__(cls)
+        self.path = Path(path)
+        self.file = f = h5py.File(self.path, "r+")
+        self.n_cases = int(f.attrs["n_cases"])
+        self.n_times = int(f["probes/time"].shape[0])
+        f.attrs["status"] = "running"
+        f.flush()
+        return self
+
+    def case_status(self) -> list[str]:
+        """The status of every case ("pending", "completed" or "failed: ...")."""
+        return [s.decode() if isinstance(s, bytes) else str(s)
+                for s in self.file["cases/status"][()]]
+
+    def write(self, cases, row: int, times, rows: dict[str, np.ndarray]) -> None:
+        """The engine's writer interface (:mod:`jaxslosh.engine.host`): rows ``row, row + 1,
+        ...`` of the listed cases, arrays (len(cases), n, ...)."""
         order = np.argsort(cases)
         idx = list(np.asarray(cases)[order])
-        for key, rows in series.items():
-            rows = np.asarray(rows, float)[order]
-            ds = self.file[key]
+        for key, values in rows.items():
+            values = np.asarray(values, float)[order]
+            ds = self._series(key, values.shape[2:])
             if ds.size == 0:          # no probes or no sensors: nothing to write
                 continue
-            ds[idx, row:row + rows.shape[1]] = rows
+            ds[idx, row:row + values.shape[1]] = values
         self.file.flush()
+
+    def write_rows(self, cases, row: int, series: dict[str, np.ndarray]) -> None:
+        """Rows ``row, row + 1, ...`` of the listed cases: arrays (len(cases), n, ...)."""
+        self.write(cases, row, None, series)
 
     def set_case_status(self, case: int, status: str) -> None:
         self.file["cases/status"][case] = status
         self.file.flush()
 
-    def set_group_attrs(self, cases, group: int, system, **extra) -> None:
-        sc = system.scene
+    def set_group_attrs(self, cases, group: int, system, scenes=None, **extra) -> None:
+        """The per-case numbers of a batch of ``cases`` (their ``scenes``: h and sound speed
+        are each case's own) and, as root attributes, ``extra`` facts of the batch."""
         c = self.file["cases"]
-        for name, v in dict(dt=system.dt, h=sc.smoothing_length, sound_speed=sc.sound_speed,
-                            n_fluid=system.n_fluid, n_wall=system.n_wall,
-                            steps_per_output=system.steps_per_output).items():
-            for i in cases:
+        scenes = scenes or [system.scene] * len(cases)
+        for i, sc in zip(cases, scenes, strict=True):
+            for name, v in dict(dt=system.dt, h=sc.smoothing_length, sound_speed=sc.sound_speed,
+                                n_fluid=system.n_fluid, n_wall=system.n_wall,
+                                steps_per_output=system.steps_per_output).items():
                 c[name][i] = v
         for k, v in extra.items():
             self.file.attrs[f"batch_{min(cases)}-{max(cases)}_{k}"] = v   # one jitted call
         self.file.flush()
 
-    def snapshot(self, row: int, time: float, cases, **fields: np.ndarray) -> None:
+    @property
+    def n_snapshots(self) -> int:
+        return len(self.file["snapshots"])
+
+    def snapshot(self, cases, row: int, time: float, step: int,
+                 fields: dict[str, np.ndarray]) -> None:
         """Particle fields of the listed cases (arrays (len(cases), Nf, ...)) at output
-        ``row``."""
+        ``row`` (a resumed sweep overwrites what it recomputes)."""
         g = self.file.require_group(f"snapshots/{row:06d}")
         g.attrs["time"] = float(time)
+        g.attrs["step"] = int(step)
         for j, case in enumerate(cases):
-            sub = g.require_group(f"{case:04d}")
+            name = f"{case:04d}"
+            if name in g:
+                del g[name]
+            sub = g.create_group(name)
             for k, v in fields.items():
                 sub.create_dataset(k, data=np.asarray(v[j]))
         self.file.flush()
-
 
 
 @dataclass(frozen=True)
@@ -375,6 +443,9 @@ class SweepResults:
     health: dict[str, np.ndarray]
     cases: dict[str, np.ndarray]
     snapshot_times: np.ndarray
+    energy: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)   # {name: (C, T)}
+    peak_pressure: np.ndarray | None = None   # (C, T, S) Pa, every-step peak of each interval
+    peak_time: np.ndarray | None = None       # (C, T, S) s
 
     @property
     def status(self) -> str:
@@ -433,11 +504,15 @@ def _load_sweep(path: Path, f) -> SweepResults:
         health={k: f["health"][k][()] for k in f["health"] if k != "time"} if "health" in f
         else {},
         cases={k: decode(f["cases"][k][()]) for k in f["cases"]},
-        snapshot_times=np.array([f["snapshots"][s].attrs["time"] for s in snaps]))
+        snapshot_times=np.array([f["snapshots"][s].attrs["time"] for s in snaps]),
+        energy={k: f["energy"][k][()] for k in f["energy"] if k != "time"} if "energy" in f
+        else {},
+        peak_pressure=f["sensors/peak_pressure"][()] if "sensors/peak_pressure" in f else None,
+        peak_time=f["sensors/peak_time"][()] if "sensors/peak_time" in f else None)
 
 
 # --------------------------------------------------------------------------------------------
-# Calibrations: calibration.h5 (jaxslosh.calibration)
+# Calibrations: calibration.h5 (jaxslosh.studies.calibration)
 # --------------------------------------------------------------------------------------------
 #
 # Layout (N optimiser steps; N + 1 iterates, the last one evaluated but not stepped from):
@@ -461,7 +536,7 @@ def _load_sweep(path: Path, f) -> SweepResults:
 
 def write_calibration(path: Path, result, scene, record, window, settings: dict,
                       runs: dict[str, dict] | None = None) -> Path:
-    """Write a :class:`jaxslosh.calibration.CalibrationResult` to ``path`` (layout above).
+    """Write a :class:`jaxslosh.studies.calibration.CalibrationResult` to ``path`` (layout above).
     ``runs`` maps "before" / "after" to the forward run's ``time``, ``elevation`` (the
     record's probe) and ``run_dir``; its metrics come from ``result.metrics``."""
     from jaxslosh import __version__

@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxslosh.io import load_if_complete
-from jaxslosh.records import compare, load_record, resolve_record
+from jaxslosh.output.records import compare, load_record, resolve_record
+from jaxslosh.output.results import load_if_complete
 from jaxslosh.scene import Scene, load_scene
 
 __all__ = ["speed_accuracy", "PEER_PYSPH"]

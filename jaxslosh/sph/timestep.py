@@ -1,10 +1,15 @@
 """The time step of a scene, without building anything: the stability limits that scene
 validation checks a fixed ``numerics.dt`` against, and the dt a run uses (light: no particle
-or neighbour-list code, so bad input is rejected fast).
+or neighbour-list code and no JAX backend, so bad input is rejected fast).
 
-The kick-drift-kick step of :mod:`jaxslosh.integrate` ran stably up to CFL 0.5 (measured on
+The kick-drift-kick step of :mod:`jaxslosh.sph.integrate` ran stably up to CFL 0.5 (measured on
 the Faltinsen scene), so dt is bounded by 0.5 h / (c0 + sqrt(g d)) and by the force condition
-0.5 sqrt(h / a_max), a_max the largest frame acceleration over the run.
+0.5 sqrt(h / a_max), a_max the largest frame acceleration over the run; ``numerics.cfl``
+(default 0.35) sets the margin below that edge. Both bounds are known before the run: the
+particle speed is estimated by the long-wave speed sqrt(g d) and the acceleration by the
+frame's. A run checks the flow it actually meets against the same edge at every output: the
+effective CFL number dt (c0 + max |v|) / h and the force number dt sqrt(max |a| / h) stop it
+above 0.5 (:mod:`jaxslosh.engine.health`), as does max |v| > 0.5 c0 (weak compressibility).
 """
 
 from __future__ import annotations

@@ -1,0 +1,172 @@
+"""A single run: the engine (:mod:`jaxslosh.engine`) with one case, or the modal tier.
+
+:func:`run` writes ``out/results.h5`` (flushed after every chunk), particle snapshots, the
+checkpoint ``out/checkpoint.h5`` every run.checkpoint_interval and the plot
+``out/probes.png``; :func:`resume` continues a killed run from its checkpoint exactly as if
+it had not stopped.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from jaxslosh.engine.checkpoint import CHECKPOINT_NAME, load_checkpoint
+from jaxslosh.engine.health import SimulationError
+from jaxslosh.engine.host import Batch, advance, case_summary
+from jaxslosh.engine.program import (
+    Simulation,
+    case_inputs,
+    make_simulation,
+    stack_inputs,
+)
+from jaxslosh.output.results import ResultsWriter, load_if_complete, load_results
+from jaxslosh.runtime import with_float64
+from jaxslosh.scene import Scene, scene_to_toml
+
+__all__ = ["SimulationError", "Simulation", "run", "resume", "make_simulation", "run_attrs"]
+
+
+def run_attrs(sim: Simulation) -> dict:
+    """The root attributes of a run's results.h5 (see :mod:`jaxslosh.output.results`)."""
+    from jaxslosh import __version__
+
+    sc, sy = sim.scene, sim.system
+    return dict(config_toml=scene_to_toml(sc), jaxslosh_version=__version__, model=sc.model,
+                name=sc.name, dt=sy.dt, h=sc.smoothing_length, sound_speed=sc.sound_speed,
+                omega1=sc.omega1, n_fluid=sy.n_fluid, n_wall=sy.n_wall,
+                spacing=np.asarray(sy.spacing), dtype=sc.numerics.dtype,
+                steps_per_output=sy.steps_per_output, scene_source=sc.source or "")
+
+
+@with_float64
+def run(scene: Scene, out: str | Path | None = None, progress: bool = True,
+        plot: bool = True, neighbor_capacity: int | None = None):
+    """Run a scene with its model and write ``out/results.h5`` (default ``runs/<name>/``) and
+    its plot ``out/probes.png`` (``plot=False``: no plot).
+
+    ``scene.model`` is "sph", "linear", "second_order" (:mod:`jaxslosh.modal`) or "auto" (the
+    cheapest adequate one, chosen by :func:`jaxslosh.modal.choose_model` from the linear
+    solution; the choice and its reason are printed and stored as attributes ``model`` and
+    ``model_reason``). Returns the :class:`~jaxslosh.output.results.Results`. Raises
+    :class:`SimulationError` if an SPH run goes bad; what was written before stays in the file,
+    whose ``status`` attribute says why, and ``out/checkpoint.h5`` holds the last good state.
+    An SPH run writes ``out/checkpoint.h5`` every run.checkpoint_interval; :func:`resume`
+    continues a run that was killed. ``neighbor_capacity`` fixes the initial neighbour slots
+    per particle (default automatic; a small value exercises the overflow recovery).
+    """
+    from jaxslosh.modal import choose_model, run_modal
+    from jaxslosh.output.records import check_record
+
+    check_record(scene)   # a missing or malformed record fails now, not after the run
+    choice = None
+    if scene.model == "auto":
+        choice = choose_model(scene)
+        if progress:
+            print(f"{scene.name}: model = auto chose {choice['reason']}")
+    model = scene.model if choice is None else choice["model"]
+    if model in ("linear", "second_order"):
+        return run_modal(scene, out, progress=progress, plot=plot, choice=choice)
+    out = Path(out) if out is not None else Path("runs") / scene.name
+    extra = {}
+    if choice is not None:
+        extra = dict(model="sph", model_requested="auto", model_reason=choice["reason"])
+    return _run_sph(make_simulation(scene), out, progress, plot, neighbor_capacity, extra)
+
+
+@with_float64
+def resume(out: str | Path, progress: bool = True, plot: bool = True):
+    """Continue the SPH run or the sweep in ``out`` from its last checkpoint(s) (``jaxslosh
+    run --resume``, ``jaxslosh sweep --resume``).
+
+    A run: the scene is the one stored in the checkpoint; results.h5 is cut back to the
+    checkpoint's rows and snapshots (rows written after it are recomputed, so none is lost or
+    repeated) and the run goes on exactly as if it had not stopped: same chunks, same
+    neighbour-list rebuilds, the same probe series to the last bit. A sweep: see
+    :func:`jaxslosh.studies.sweep.sweep` (``resume``). A completed run is returned as it
+    is. Raises FileNotFoundError without a checkpoint.
+    """
+    from jaxslosh.scene import scene_from_toml
+
+    out = Path(out)
+    if _is_sweep(out):
+        from jaxslosh.studies.sweep import resume_sweep
+
+        return resume_sweep(out, progress=progress, plot=plot)
+    ckpt = load_checkpoint(out)
+    scene = scene_from_toml(ckpt.attrs["config_toml"], source=ckpt.attrs.get("scene_source")
+                            or None)
+    done = load_if_complete(out, scene)
+    if done is not None:
+        print(f"{out}: the run already completed; nothing to resume")
+        return done
+    extra = {k: ckpt.attrs[k] for k in ("model_requested", "model_reason") if k in ckpt.attrs}
+    return _run_sph(make_simulation(scene), out, progress, plot, None, extra, ckpt)
+
+
+def _is_sweep(out: Path) -> bool:
+    import h5py
+
+    try:
+        with h5py.File(out / "results.h5", "r", locking=False) as f:
+            return "cases" in f
+    except OSError:
+        return False
+
+
+def _run_sph(sim: Simulation, out: Path, progress: bool, plot: bool, neighbor_capacity,
+             extra: dict, ckpt=None):
+    scene = sim.scene
+    attrs = {**run_attrs(sim), **extra}
+    batch = Batch(simulation=sim, inputs=stack_inputs([case_inputs(scene, sim.system)]),
+                  ids=(0,), labels=(scene.name,))
+    if ckpt is None:
+        writer = ResultsWriter(out / "results.h5", attrs, scene.probes.x,
+                               np.asarray(scene.sensors.positions).reshape(-1, 2),
+                               sim.system.wall_position, series=sim.series_shapes())
+    else:
+        writer = _reopen(sim, out, ckpt, attrs, progress)
+    try:
+        outcome = advance(batch, writer, neighbor_capacity=neighbor_capacity,
+                          checkpoint=out / CHECKPOINT_NAME, checkpoint_attrs=attrs,
+                          resume=ckpt, on_failure="raise", progress=progress)
+        writer.set_attrs(wall_time_s=outcome.wall_time_s, steps=outcome.steps,
+                         neighbor_capacity=outcome.neighbor_capacity,
+                         neighbor_reallocations=outcome.reallocations,
+                         resumes=outcome.resumes, **case_summary(sim, outcome.series[0]))
+        writer.close("completed")
+    except SimulationError as exc:
+        writer.close(f"failed: {exc}")
+        raise
+    except BaseException as exc:  # KeyboardInterrupt included: keep what was written
+        writer.close(f"failed: {type(exc).__name__}: {exc}")
+        raise
+    if plot:
+        from jaxslosh.output.plot import plot_results
+
+        plot_results(out, record=None)
+    return load_results(out)
+
+
+def _reopen(sim: Simulation, out: Path, ckpt, attrs: dict, progress: bool) -> ResultsWriter:
+    """The writer of a run continued from ``ckpt``: results.h5 cut back to the checkpoint,
+    or rebuilt from the checkpoint's rows if it cannot be continued."""
+    n_rows, n_snapshots = int(ckpt.attrs["n_rows"]), int(ckpt.attrs["n_snapshots"])
+    results = out / "results.h5"
+    try:
+        writer = ResultsWriter.reopen(results, n_rows, n_snapshots)
+    except (OSError, KeyError) as exc:
+        if progress:
+            print(f"{results} could not be continued ({exc}); rebuilding its series from the "
+                  "checkpoint (its particle snapshots are lost, the next ones are written)")
+        shapes = sim.series_shapes()
+        writer = ResultsWriter(results, attrs, sim.scene.probes.x,
+                               np.asarray(sim.scene.sensors.positions).reshape(-1, 2),
+                               sim.system.wall_position, series=shapes)
+        writer.append(ckpt.series["time"][0], {k: v[0] for k, v in ckpt.series.items()
+                                               if k in shapes})
+    if progress:
+        print(f"{sim.scene.name}: resuming from {ckpt.path} at t = {ckpt.time:.4g} s "
+              f"(step {int(ckpt.attrs['step'])})")
+    return writer
