@@ -41,7 +41,7 @@ OUT = Path("runs/bench_calibration")
 def _measure(kind: str, dx: float, duration: float) -> dict:
     """In this process: compile and run one misfit (kind = forward) or misfit + gradient."""
     from jaxslosh.output.records import load_record, resolve_record
-    from jaxslosh.studies.calibration import _misfit_of, sph_series_fn
+    from jaxslosh.studies.calibration import misfit_of, sph_series_fn
     from jaxslosh.studies.run import make_simulation
 
     scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": dx, "run.duration": duration})
@@ -54,7 +54,7 @@ def _measure(kind: str, dx: float, duration: float) -> dict:
 
     def loss(values, nbrs):
         elevation, info = series(values, nbrs)
-        return _misfit_of(times, elevation, t_rec[keep], eta_rec[keep]), info
+        return misfit_of(times, elevation, t_rec[keep], eta_rec[keep]), info
 
     sys_ = sim.system
     start = sys_.all_positions(sys_.initial_position)
@@ -79,7 +79,8 @@ def _measure(kind: str, dx: float, duration: float) -> dict:
                 steps=n_out * sys_.steps_per_output, outputs=n_out,
                 neighbor_slots=int(nbrs.max_occupancy), compile_s=round(t_compile, 1),
                 run_s=round(t_run, 1), misfit_rms_m=float(np.sqrt(value)), grad_alpha=grad,
-                overflow=bool(info["overflow"]), rebuilds=int(info["rebuilds"]),
+                overflow=bool(info["overflow"]),
+                rebuilds=int(np.sum(info["health"]["health/rebuilds"])),
                 peak_rss_gib=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20, 2))
 
 

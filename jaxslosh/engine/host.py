@@ -250,7 +250,11 @@ def advance(batch: Batch, writer, *, mesh=None, width: int = 1,
 
     def save(done: int) -> str:
         time = done * sys.steps_per_output * sys.dt
-        save_checkpoint(checkpoint, states, nbrs, series.arrays(), **(checkpoint_attrs or {}),
+        host_states, host_nbrs = fetch((states, nbrs))     # collective across processes
+        if jax.process_index() != 0:                        # process 0 writes
+            return f"{checkpoint} (t = {time:.4g} s)"
+        save_checkpoint(checkpoint, host_states, host_nbrs, series.arrays(),
+                        **(checkpoint_attrs or {}),
                         outputs_done=done, n_rows=done + 1, n_snapshots=writer.n_snapshots,
                         step=done * sys.steps_per_output, time=time,
                         reallocations=out.reallocations, resumes=out.resumes,

@@ -73,7 +73,7 @@ from jaxslosh.runtime import float64, with_float64
 from jaxslosh.scene import Scene, SceneError
 
 __all__ = ["CALIBRATABLE", "CalibrationError", "CalibrationResult", "Misfit", "calibrate",
-           "parse_param", "make_misfit", "sph_misfit", "modal_misfit"]
+           "parse_param", "make_misfit", "sph_misfit", "modal_misfit", "misfit_of"]
 
 # name -> (tier, what it is, unit)
 CALIBRATABLE: dict[str, tuple[str, str, str]] = {
@@ -171,7 +171,7 @@ def _window_points(record_time, record_elevation, window, t_model_end):
     return record_time[keep], record_elevation[keep]
 
 
-def _misfit_of(times, series, t_rec, eta_rec):
+def misfit_of(times, series, t_rec, eta_rec):
     """L (m^2) of a series (T,) sampled at ``times`` against record points (eq. at the top)."""
     model = jnp.interp(jnp.asarray(t_rec, series.dtype), jnp.asarray(times, series.dtype),
                        series)
@@ -250,7 +250,7 @@ def sph_misfit(scene: Scene, record_time, record_elevation, names: tuple[str, ..
 
     def loss(values, nbrs0):
         elevation, info = series(values, nbrs0)
-        return _misfit_of(times, elevation, t_rec, eta_rec), info
+        return misfit_of(times, elevation, t_rec, eta_rec), info
 
     start = sim.system.all_positions(sim.system.initial_position)
     state["nbrs"] = sim.system.neighbors.allocate(start, neighbor_capacity)
@@ -285,6 +285,7 @@ def sph_misfit(scene: Scene, record_time, record_elevation, names: tuple[str, ..
         (value, info), grad = _call(grad_fn, values)
         info = dict(rebuilds=int(np.sum(info["health"]["health/rebuilds"])),
                     max_density_error=float(np.max(info["health"]["health/max_density_error"])),
+                    finite=bool(np.all(info["health"]["health/finite"])),
                     neighbor_capacity=int(state["nbrs"].max_occupancy))
         return float(value), np.asarray(grad, float), info
 
@@ -325,7 +326,7 @@ def modal_misfit(scene: Scene, record_time, record_elevation, window: tuple[floa
     def loss(values):
         xi = jnp.full((modes,), values[0], jnp.float64)
         sol = solve_modal(scene, times, damping=xi, second_order=second)
-        return _misfit_of(times, probe_elevation(scene, sol)[:, probe], t_rec, eta_rec)
+        return misfit_of(times, probe_elevation(scene, sol)[:, probe], t_rec, eta_rec)
 
     grad_fn = jax.jit(jax.value_and_grad(loss))
     value_fn = jax.jit(loss)
