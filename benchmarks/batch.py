@@ -139,4 +139,7 @@ def main(argv=None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from jaxslosh.runtime import float64
+
+    with float64():      # as jaxslosh.sweep and jaxslosh.run scope it
+        main()
