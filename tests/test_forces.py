@@ -78,11 +78,11 @@ def test_shared_pair_geometry_equals_separate_passes(balsara):
                        numerics={"dx": 0.04, "balsara": balsara})
     sys = make_system(scene)
     state, nbrs = sys.init()
-    step = jax.jit(lambda s, nb: sys.step(s, nb, sys.params))
+    step = jax.jit(lambda s, nb: sys.step(s, nb)[:2])
     for _ in range(30):
         state, nbrs = step(state, nbrs)
     v_half, pos = sys.drift(state)
-    nbrs = sys.neighbors.update(sys.all_positions(pos), nbrs)
+    nbrs, _ = sys.neighbors.update(sys.all_positions(pos), nbrs)
     fused = sys.complete(state, v_half, pos, nbrs, sys.params)
     drho = sys.density_rate(sys.params, pos, v_half, state.density, nbrs.idx)
     rho = state.density + sys.dt * drho

@@ -53,7 +53,8 @@ def test_neighbor_list_contains_every_interacting_pair(builder):
     nf = system.n_fluid
     small = jnp.asarray(rng.uniform(-1, 1, (nf, 2)) * 0.3 * ns.skin / np.sqrt(2))
     pos2 = system.all_positions(system.initial_position + small)
-    nbrs2 = jax.jit(ns.update)(pos2, nbrs)
+    nbrs2, rebuilt2 = jax.jit(ns.update)(pos2, nbrs)
+    assert not bool(rebuilt2)
     assert np.array_equal(np.asarray(nbrs2.reference_position), np.asarray(nbrs.reference_position))
     assert _brute_pairs(pos2, ns.cutoff) <= _pairs_from_list(nbrs2.idx, n)
 
@@ -63,7 +64,8 @@ def test_neighbor_list_contains_every_interacting_pair(builder):
     big = jnp.asarray(rng.uniform(-1, 1, (nf, 2)) * 1.5 * ns.skin)
     pos3 = system.all_positions(system.initial_position + big)
     roomy = ns.allocate(pos, 2 * int(nbrs.idx.shape[1]))
-    nbrs3 = jax.jit(ns.update)(pos3, roomy)
+    nbrs3, rebuilt3 = jax.jit(ns.update)(pos3, roomy)
+    assert bool(rebuilt3)
     assert not np.array_equal(np.asarray(nbrs3.reference_position),
                               np.asarray(nbrs.reference_position))
     assert not bool(nbrs3.did_buffer_overflow)
@@ -104,10 +106,11 @@ def test_host_cell_list_equals_jax_md_list():
     for k, q in enumerate(moved):
         one = cells.allocate(q, batch.idx.shape[-1], exact=True)
         np.testing.assert_array_equal(np.asarray(batch.idx[k]), np.asarray(one.idx))
-    # update_batch rebuilds every case in one callback when any moved past skin / 2
+    # a batch of lists updated under vmap (as the engine's vmapped cases do): each case is
+    # rebuilt from its own positions, in one callback, to the pairs jax-md finds
     shifted = jnp.stack(moved) + jnp.asarray([0.6 * cells.skin, 0.0])
-    new, rebuilt = jax.jit(cells.update_batch)(shifted, batch)
-    assert bool(rebuilt)
+    new, rebuilt = jax.jit(jax.vmap(cells.update))(shifted, batch)
+    assert bool(jnp.all(rebuilt))
     n = shifted.shape[1]
     for k in range(3):
         assert _pairs_from_list(new.idx[k], n) == _pairs_from_list(md.allocate(shifted[k]).idx, n)

@@ -154,13 +154,9 @@ class Simulation:
         return self.bound(inputs).init(nbrs=nbrs)[0]
 
     def step(self, inputs: CaseInputs, state: SPHState, nbrs):
-        """One step by the engine's rule (module docstring): (state, nbrs, rebuilt)."""
-        sys = self.bound(inputs)
-        v_half, position = sys.drift(state)
-        positions = sys.all_positions(position)
-        rebuilt = sys.neighbors.needs_rebuild(positions, nbrs)
-        nbrs = jax.lax.cond(rebuilt, sys.neighbors.rebuild, lambda q, nb: nb, positions, nbrs)
-        return sys.complete(state, v_half, position, nbrs, sys.params, sys.motion), nbrs, rebuilt
+        """One step by the engine's rule (:meth:`jaxslosh.sph.integrate.SPHSystem.step`):
+        (state, nbrs, rebuilt)."""
+        return self.bound(inputs).step(state, nbrs)
 
     def sensor_pressure(self, inputs: CaseInputs, state: SPHState):
         """Pressure (S,) in Pa at the sensors, eq. (17), from all fluid particles."""

@@ -2,7 +2,7 @@
 
 ``make_system(scene)`` builds everything static (particles, walls, motion, neighbour search,
 time step) and returns an :class:`SPHSystem`; ``system.init()`` gives the initial
-:class:`SPHState` and neighbour list, ``system.step(state, nbrs, params)`` advances one step.
+:class:`SPHState` and neighbour list, ``system.step(state, nbrs)`` advances one step.
 Both are pure: state in, state out.
 
 Time stepping (PHYSICS_NOTES s.1 on eqs. 18-19): a symplectic kick-drift-kick (velocity
@@ -276,12 +276,17 @@ class SPHSystem:
         energy = state.energy.advance(self._power(motion, step, position, velocity, parts), dt)
         return SPHState(position, velocity, density, acc, drho, step, energy)
 
-    def step(self, state: SPHState, nbrs, params: SPHParams, motion: Motion | None = None):
-        """One kick-drift-kick step (module docstring). Pure: (state, nbrs) -> (state, nbrs).
-        The neighbour list is updated (rebuilt only if needed) at the drifted positions."""
+    def step(self, state: SPHState, nbrs, params: SPHParams | None = None,
+             motion: Motion | None = None):
+        """One kick-drift-kick step (module docstring); ``params`` and ``motion`` default to
+        the system's. Pure: (state, nbrs) -> (state, nbrs, rebuilt). The neighbour list is
+        rebuilt at the drifted positions when some particle has moved more than skin / 2
+        since its last build (:meth:`~jaxslosh.sph.neighbors.NeighborSearch.update`): the one
+        step rule of every loop in :mod:`jaxslosh.engine`."""
+        params = self.params if params is None else params
         v_half, position = self.drift(state)
-        nbrs = self.neighbors.update(self.all_positions(position), nbrs)
-        return self.complete(state, v_half, position, nbrs, params, motion), nbrs
+        nbrs, rebuilt = self.neighbors.update(self.all_positions(position), nbrs)
+        return self.complete(state, v_half, position, nbrs, params, motion), nbrs, rebuilt
 
 
 def make_params(scene: Scene, dtype) -> SPHParams:

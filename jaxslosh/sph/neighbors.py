@@ -221,11 +221,12 @@ class NeighborSearch:
         return moved > (0.5 * self.skin) ** 2
 
     def update(self, positions, nbrs):
-        """Update (rebuilding only if some particle moved more than skin / 2) inside jit."""
-        if self.builder == "jax-md":
-            return self.fns.update(positions + self.offset, nbrs)
-        return jax.lax.cond(self.needs_rebuild(positions, nbrs), self.rebuild,
-                            lambda q, nb: nb, positions, nbrs)
+        """The list at ``positions`` (N, 2) inside jit: rebuilt (:meth:`rebuild`) if some
+        particle has moved more than skin / 2 since the last build, else as it is. Returns
+        (list, rebuilt)."""
+        rebuilt = self.needs_rebuild(positions, nbrs)
+        nbrs = jax.lax.cond(rebuilt, self.rebuild, lambda q, nb: nb, positions, nbrs)
+        return nbrs, rebuilt
 
     def rebuild(self, positions, nbrs):
         """The list rebuilt unconditionally at ``positions`` (N, 2) (tank coordinates), keeping
@@ -255,16 +256,6 @@ class NeighborSearch:
                                            cell_list_capacity=cells)
         return jax.jit(jax.vmap(self.rebuild, in_axes=(0, None)))(jnp.asarray(positions),
                                                                   template)
-
-    def update_batch(self, positions, nbrs):
-        """Update a batch of lists (C, N, ...) inside jit with one shared criterion: all are
-        rebuilt when any particle of any case has moved more than skin / 2 since the last
-        build, else none is. (A per-list test would become a rebuild at every step under
-        vmap.) Returns (lists, rebuilt)."""
-        rebuild = self.needs_rebuild(positions, nbrs)
-        new = jax.lax.cond(rebuild, lambda nb: jax.vmap(self.rebuild)(positions, nb),
-                           lambda nb: nb, nbrs)
-        return new, rebuild
 
     def inside(self, positions):
         """Boolean (N,): inside the search domain (outside it the cell list is not valid)."""

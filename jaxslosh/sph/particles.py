@@ -29,6 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxslosh.motion import make_motion
+from jaxslosh.runtime import float64
 from jaxslosh.scene import Scene
 from jaxslosh.sph.boundaries import lattice_spacing, wall_particles
 from jaxslosh.sph.forces import GAMMA
@@ -85,9 +86,10 @@ def walls(scene: Scene, spacing: tuple[float, float]) -> np.ndarray:
 def _tank_velocity_at_start(scene: Scene):
     """(surge velocity in tank axes (2,), pitch rate, centre) just after t = 0."""
     motion = make_motion(scene)
-    t0 = jnp.asarray(0.0, jnp.float64)
-    _, xs_dot, _ = motion.surge_kinematics(t0)
-    theta, rate, _ = motion.pitch_kinematics(t0)
+    with float64():     # the motion's exact derivatives at t = 0+ (autodiff), in float64
+        t0 = jnp.asarray(0.0, jnp.float64)
+        _, xs_dot, _ = motion.surge_kinematics(t0)
+        theta, rate, _ = motion.pitch_kinematics(t0)
     c, s = math.cos(float(theta)), math.sin(float(theta))
     u = float(xs_dot)
     return np.array([c * u, -s * u]), float(rate), np.asarray(motion.center)

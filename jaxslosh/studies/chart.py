@@ -31,7 +31,7 @@ from jaxslosh.scene import Scene, load_scene
 
 __all__ = ["speed_accuracy", "PEER_PYSPH"]
 
-CONFIGS = Path(__file__).parents[1] / "configs"
+CONFIGS = Path(__file__).parents[2] / "configs"   # the checkout's configs/
 # PySPH 1.0b2, its own example of the Faltinsen scene, 2-core machine with OpenMP (issue 3).
 PEER_PYSPH = dict(dx=(0.04, 0.02, 0.01), wall_s=(28.0, 125.0, 896.0), rms=(0.041, 0.028, 0.024),
                   correlation=(0.814, 0.899, 0.928))
