@@ -40,7 +40,7 @@ _API = {
     "load_results": "output.results",
     "SweepError": "studies.sweep", "sweep": "studies.sweep",
     "calibrate": "studies.calibration", "CalibrationError": "studies.calibration",
-    "use_host_devices": "runtime",
+    "use_host_devices": "runtime", "JaxsloshError": "errors", "RecordError": "output.records",
 }
 __all__ = [*_API, "__version__"]
 

@@ -19,6 +19,8 @@
         jaxslosh.load_scene(CONFIG, {k: v, ...})
     jaxslosh plot DIR [--record CSV]
         jaxslosh.output.plot.plot_results(DIR, record=CSV)   (plot_sweep(DIR) for a sweep)
+    jaxslosh docs [--out FILE] [--check]
+        jaxslosh.scene.write_reference(FILE)          (the scene-key reference page)
     jaxslosh chart speed-accuracy [--out DIR] [--dx ...] [--small-dx ...]
         jaxslosh.studies.chart.speed_accuracy(DIR, dx=..., small_dx=...)
     jaxslosh calibrate CONFIG [--record CSV] --param NAME[=START] [--param ...]
@@ -141,6 +143,11 @@ def _parser() -> argparse.ArgumentParser:
     ch.add_argument("--small-dx", type=float, nargs="+", default=[0.04, 0.03, 0.02, 0.015],
                     help="SPH resolutions on the small-amplitude scene")
     ch.add_argument("--quiet", action="store_true")
+    dc = sub.add_parser("docs", help="write the scene-key reference (docs/scenes.md) from the "
+                        "declarations the validator uses")
+    dc.add_argument("--out", default="docs/scenes.md", help="file (default docs/scenes.md)")
+    dc.add_argument("--check", action="store_true",
+                    help="write nothing; exit 1 if the file differs from what it would be")
     return p
 
 
@@ -187,6 +194,18 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"wrote {write_xdmf(args.run_dir)}")
             except ValueError as exc:
                 return _fail(str(exc), 2)
+            return 0
+        if args.command == "docs":
+            from jaxslosh.scene import reference_markdown, write_reference
+
+            if args.check:
+                page = Path(args.out)
+                if not page.is_file() or page.read_text() != reference_markdown():
+                    return _fail(f"{page} differs from the scene declarations; run "
+                                 f"'jaxslosh docs --out {page}'", 1)
+                print(f"{page} is up to date")
+                return 0
+            print(f"wrote {write_reference(args.out)}")
             return 0
         if args.command == "chart":
             from jaxslosh.studies.chart import speed_accuracy

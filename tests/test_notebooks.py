@@ -12,7 +12,8 @@ nbformat = pytest.importorskip("nbformat")
 def test_there_are_notebooks():
     names = {p.name for p in NOTEBOOKS}
     assert {"01_quick_start.ipynb", "02_coupled_study.ipynb",
-            "03_speed_accuracy_validity.ipynb", "04_response_curve.ipynb"} <= names
+            "03_speed_accuracy_validity.ipynb", "04_response_curve.ipynb",
+            "05_calibration.ipynb"} <= names
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])

@@ -24,6 +24,7 @@ import math
 
 import numpy as np
 
+from jaxslosh.errors import JaxsloshError
 from jaxslosh.sph.timestep import STABLE_CFL
 
 __all__ = ["SimulationError", "MAX_DENSITY_ERROR", "MAX_MACH", "MAX_NEIGHBOR_GROWTH",
@@ -39,7 +40,7 @@ MAX_NEIGHBOR_GROWTH = 2.5
 
 
 
-class SimulationError(RuntimeError):
+class SimulationError(JaxsloshError, RuntimeError):
     """A run that went bad; the message says the step, the time and the cause."""
 
 

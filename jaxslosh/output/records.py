@@ -7,10 +7,12 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxslosh.errors import JaxsloshError
+
 __all__ = ["RecordError", "load_record", "resolve_record", "check_record", "compare"]
 
 
-class RecordError(ValueError):
+class RecordError(JaxsloshError, ValueError):
     """A record file that is missing or malformed; the message names the file and the problem."""
 
 

@@ -20,6 +20,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from jaxslosh.errors import JaxsloshError
+
 __all__ = [
     "scene_from_toml",
     "SceneError",
@@ -48,10 +50,11 @@ __all__ = [
     "MODELS",
     "PARTICLE_MODELS",
     "SWEEP_MODES",
+    "write_reference",
 ]
 
 
-class SceneError(ValueError):
+class SceneError(JaxsloshError, ValueError):
     """An invalid scene: the message names the field (``section.key``) and what is allowed."""
 
 
@@ -185,19 +188,22 @@ class Probes:
 class Sensors:
     """Pressure sensors on the walls, bottom or ceiling (tank coordinates)."""
 
-    positions: tuple[tuple[float, float], ...] = _f("points", [], doc="[[x, z], ...] on a "
-                                                    "wall, the bottom or the ceiling", unit="m")
+    positions: tuple[tuple[float, float], ...] = _f("points", [], doc="pressure sensors "
+                                                    "[[x, z], ...] on a wall, the bottom or the "
+                                                    "ceiling", unit="m")
     peak_every_step: bool = _f("bool", True, doc="SPH: read the sensors at every step and "
-                               "keep each output interval's peak (impacts)")
+                               "keep each output interval's peak (`sensors/peak_pressure`: "
+                               "impacts)")
 
 
 @dataclass(frozen=True)
 class Initial:
     """Initial free surface: z = d + a cos(n pi x / l) (a standing mode-n wave at rest)."""
 
-    surface_mode: int = _f("int", 1, doc="mode number n of the initial surface", lo=1, hi=20)
-    surface_amplitude: float = _f("float", 0.0, doc="amplitude a of the initial surface",
-                                  unit="m")
+    surface_mode: int = _f("int", 1, doc="mode number n of the initial surface "
+                           "z = d + a cos(n pi x / l)", lo=1, hi=20)
+    surface_amplitude: float = _f("float", 0.0, doc="amplitude a of the initial surface "
+                                  "(free-decay runs)", unit="m")
 
 
 @dataclass(frozen=True)
@@ -227,16 +233,20 @@ class Modal:
 class RunControl:
     """How long to run and how often to write."""
 
-    duration: float = _f("float", doc="simulated time", unit="s", lo=0, lo_open=True)
+    duration: float = _f("float", doc="simulated time (a whole number of "
+                                "output intervals)", unit="s", lo=0, lo_open=True)
     output_interval: float = _f("float", 0.02, doc="probe and sensor sampling interval",
                                 unit="s", lo=0, lo_open=True)
     snapshot_interval: float = _f("float", 0.0, doc="particle snapshot interval (0 = start "
                                   "and end only)", unit="s", lo=0)
-    checkpoint_interval: float | None = _f("float", None, doc="state checkpoint interval, a "
-                                           "whole multiple of output_interval (default: every "
-                                           "chunk, at most 1 s; 0 = none)", unit="s", lo=0)
+    checkpoint_interval: float | None = _f("float", None, doc="SPH: state checkpoint "
+                                           "interval, a whole multiple of output_interval "
+                                           "(default: every chunk, at most 1 s; 0 = none); "
+                                           "`jaxslosh run --resume` continues from it",
+                                           unit="s", lo=0)
     energy_budget: bool = _f("bool", True, doc="SPH: integrate the energy budget (tank work, "
-                             "dissipation) at every step and write energy/ series")
+                             "dissipation) at every step and write `energy/` (about 10 % "
+                             "of a step; runs and sweeps)")
 
 
 SWEEP_MODES = ("grid", "zip")
@@ -874,9 +884,37 @@ def scene_to_toml(scene: Scene) -> str:
     return "\n".join(lines) + "\n"
 
 
+# Keys outside the section tables (name, model) and of the [sweep] table, declared here for
+# the reference page (their parsing is in scene_from_dict and _parse_sweep).
+_TOP_LEVEL_KEYS = (
+    ("name", "str", "file stem", "", "run name (default output folder `runs/<name>/`)"),
+    ("model", " | ".join(MODELS), '"sph"', "", "the model: SPH, linear or second-order modal "
+     "theory, or the cheapest adequate one (`auto`; see docs of the modal tier)"),
+)
+_SWEEP_KEYS = (
+    ('sweep."section.key"', "list", "", "", "the values of one scalar scene key, e.g. "
+     '`"pitch.phase_deg" = [0.0, 90.0, 180.0]` (the TOML dotted form '
+     "`pitch.phase_deg = [...]` is the same)"),
+    ("sweep.mode", " | ".join(SWEEP_MODES), '"grid"', "", "every combination (the first key "
+     "varies slowest), or the i-th values together (equal lengths)"),
+    ("sweep.labels", "list of str", "key=value pairs", "", "one human-readable label per case"),
+    ("sweep.batch_size", "int", "all that fit in memory", "", "cases per jitted call"),
+)
+_KIND_NAMES = {"floats": "list of float", "points": "list of [x, z]",
+               "center": '"bottom" | "surface" | [x, z]', "damping": "float or list of float"}
+
+
+def _cell(text: str) -> str:
+    """A Markdown table cell: ``|`` escaped (a bare one would end the cell)."""
+    return str(text).replace("|", "\\|")
+
+
 def reference_markdown() -> str:
-    """A Markdown table of every scene key (for the README), from the declarations above."""
-    rows = ["| key | type | default | unit | meaning |", "|---|---|---|---|---|"]
+    """The scene-key reference (docs/scenes.md), generated from the field declarations the
+    validator uses: every key with its type, default, unit and meaning. ``jaxslosh docs``
+    writes it; tests/test_docs.py fails when the committed page differs."""
+    rows = [("key", "type", "default", "unit", "meaning")]
+    rows += list(_TOP_LEVEL_KEYS)
     for sec, cls in _SECTIONS.items():
         for f in dataclasses.fields(cls):
             m = f.metadata
@@ -887,6 +925,28 @@ def reference_markdown() -> str:
                                  for p in f.default_factory()])
             else:
                 d = "required"
-            kind = m["kind"] if not m["choices"] else " \\| ".join(m["choices"])
-            rows.append(f"| `{sec}.{f.name}` | {kind} | {d} | {m['unit']} | {m['doc']} |")
-    return "\n".join(rows)
+            kind = " | ".join(m["choices"]) if m["choices"] else _KIND_NAMES.get(m["kind"],
+                                                                                 m["kind"])
+            rows.append((f"`{sec}.{f.name}`", kind, d, m["unit"], m["doc"]))
+    rows += list(_SWEEP_KEYS)
+    lines = []
+    for i, row in enumerate(rows):
+        key = row[0] if i == 0 or row[0].startswith("`") else f"`{row[0]}`"
+        lines.append("| " + " | ".join(_cell(c) for c in (key, *row[1:])) + " |")
+        if i == 0:
+            lines.append("|---|---|---|---|---|")
+    header = ("# Scene keys\n\n"
+              "<!-- generated by `jaxslosh docs` from jaxslosh/scene/schema.py: do not edit -->"
+              "\n\nA scene is a TOML file (see `configs/`); `--set section.key=value` or a dict "
+              "given to `load_scene` overrides any key, read as TOML. Setting one of "
+              "`period`, `frequency`, `frequency_ratio` replaces the others, likewise "
+              "`sound_speed` and `mach`. Units are SI; `_deg` keys are in degrees.\n\n")
+    return header + "\n".join(lines) + "\n"
+
+
+def write_reference(path: str | Path = "docs/scenes.md") -> Path:
+    """Write :func:`reference_markdown` to ``path`` (``jaxslosh docs``); returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(reference_markdown())
+    return path

@@ -53,6 +53,7 @@ from tqdm.auto import tqdm
 from jaxslosh.engine.checkpoint import load_checkpoint
 from jaxslosh.engine.host import Batch, advance
 from jaxslosh.engine.program import Simulation, case_inputs, make_simulation, stack_inputs
+from jaxslosh.errors import JaxsloshError
 from jaxslosh.output.results import SweepWriter, load_results
 from jaxslosh.runtime import with_float64
 from jaxslosh.scene import Scene, SceneError, SweepCase, scene_to_dict, sweep_cases
@@ -70,7 +71,7 @@ TRACED_KEYS = {
 }
 
 
-class SweepError(RuntimeError):
+class SweepError(JaxsloshError, RuntimeError):
     """Some cases of a sweep went bad; the others completed. The message names each."""
 
 
