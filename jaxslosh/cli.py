@@ -1,11 +1,12 @@
 """The ``jaxslosh`` command line. Every command has a Python twin:
 
-    jaxslosh run CONFIG [--set k=v ...] [--out DIR]
-        jaxslosh.run(jaxslosh.load_scene(CONFIG, {k: v, ...}), out=DIR)
+    jaxslosh run CONFIG [--set k=v ...] [--out DIR] [--no-plot] [--quiet]
+        jaxslosh.run(jaxslosh.load_scene(CONFIG, {k: v, ...}), out=DIR, plot=..., progress=...)
     jaxslosh run --resume DIR
         jaxslosh.resume(DIR)
     jaxslosh sweep CONFIG [--set k=v ...] [--out DIR] [--batch-size N] [--devices N]
-                   [--host-devices N]
+                   [--host-devices N] [--no-plot] [--quiet] [--distributed
+                   [--coordinator HOST:PORT --num-processes N --process-id I]]
         jaxslosh.use_host_devices(N)     # before any JAX computation; 1 CPU device per core
         jaxslosh.sweep(jaxslosh.load_scene(CONFIG, {k: v, ...}), out=DIR, batch_size=N,
                        devices=jax.devices()[:N])
@@ -17,18 +18,19 @@
         jaxslosh.output.xdmf.write_xdmf(DIR)          (runs write it themselves)
     jaxslosh check CONFIG [--set k=v ...]
         jaxslosh.load_scene(CONFIG, {k: v, ...})
-    jaxslosh plot DIR [--record CSV]
-        jaxslosh.output.plot.plot_results(DIR, record=CSV)   (plot_sweep(DIR) for a sweep)
+    jaxslosh plot DIR [--record CSV] [--out FILE]
+        jaxslosh.output.plot.plot_results(DIR, record=CSV, out=FILE)   (plot_sweep for a sweep)
     jaxslosh docs [--out FILE] [--check]
         jaxslosh.scene.write_reference(FILE)          (the scene-key reference page)
-    jaxslosh chart speed-accuracy [--out DIR] [--dx ...] [--small-dx ...]
+    jaxslosh chart speed-accuracy [--out DIR] [--dx ...] [--small-dx ...] [--quiet]
         jaxslosh.studies.chart.speed_accuracy(DIR, dx=..., small_dx=...)
-    jaxslosh calibrate CONFIG [--record CSV] --param NAME[=START] [--param ...]
-                       [--window T0 T1] [--iterations N] [--learning-rate LR]
-                       [--segment S] [--out DIR]
+    jaxslosh calibrate CONFIG [--set k=v ...] [--record CSV] --param NAME[=START]
+                       [--param ...] [--window T0 T1] [--iterations N] [--learning-rate LR]
+                       [--segment S] [--out DIR] [--no-evaluate] [--quiet]
         jaxslosh.calibrate(jaxslosh.load_scene(CONFIG, {k: v, ...}), record=CSV,
                            params=["NAME=START", ...], window=(T0, T1), iterations=N,
-                           learning_rate=LR, segment=S, out=DIR)
+                           learning_rate=LR, segment=S, out=DIR, evaluate=...,
+                           progress=...)
 
 Bad input prints one line naming the field and exits with status 2; a run that goes bad
 prints the step, time and cause and exits with status 3, keeping DIR/results.h5 (a sweep
@@ -48,7 +50,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["main"]
+__all__ = ["main", "build_parser"]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -58,7 +60,7 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def _parser() -> argparse.ArgumentParser:
+def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="jaxslosh", description="SPH sloshing in 2D tanks")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     r = sub.add_parser("run", help="run a scene and write DIR/results.h5 and DIR/probes.png")
@@ -157,7 +159,7 @@ def _fail(msg: str, code: int) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    args = build_parser().parse_args(argv)
     from jaxslosh.output.records import RecordError
     from jaxslosh.scene import SceneError
 

@@ -36,3 +36,31 @@ def make_scene_dict(**sections) -> dict:
 
 def make_scene(**sections):
     return scene_from_dict(make_scene_dict(**sections))
+
+
+def kill_after_checkpoint(proc, checkpoint, t_min: float, timeout: float = 400.0) -> None:
+    """SIGKILL the process ``proc`` (a Popen) as soon as the checkpoint file ``checkpoint``
+    holds a state at t >= ``t_min``; fail the test if none appears within ``timeout`` s."""
+    import os
+    import signal
+    import time
+
+    import pytest
+
+    from jaxslosh.engine.checkpoint import load_checkpoint
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            if load_checkpoint(checkpoint).time >= t_min:
+                break
+        except (FileNotFoundError, OSError, KeyError):
+            pass
+        assert proc.poll() is None, proc.stderr.read()
+        time.sleep(0.05)
+    else:
+        proc.kill()
+        pytest.fail("no checkpoint appeared")
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL

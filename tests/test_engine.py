@@ -6,11 +6,9 @@ Scenes: the Faltinsen tank at dx = 0.04 (645 fluid particles) for 0.4 s with num
 at 0.2 ms (2000 steps), float64 so that "equal" can mean 1e-10, not float32 noise."""
 
 import os
-import signal
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import h5py
@@ -18,6 +16,7 @@ import numpy as np
 import pytest
 
 import jaxslosh
+from helpers import kill_after_checkpoint
 from jaxslosh.engine.checkpoint import load_checkpoint
 
 ROOT = Path(__file__).parents[1]
@@ -80,6 +79,14 @@ def test_every_series_of_a_sweep_case_equals_its_run_alone(c0_sweep, tmp_path):
     for name, values in alone.items():
         np.testing.assert_allclose(swept[name][1], values, rtol=1e-10, atol=1e-10,
                                    err_msg=name)
+    # Snapshots: the same names (snapshots/00000, ...) and times, one subgroup per case.
+    with h5py.File(out / "results.h5", "r") as f, \
+            h5py.File(alone_dir / "results.h5", "r") as g:
+        assert sorted(f["snapshots"]) == sorted(g["snapshots"]) == ["00000", "00001", "00002"]
+        for name in g["snapshots"]:
+            assert f["snapshots"][name].attrs["time"] == g["snapshots"][name].attrs["time"]
+            np.testing.assert_allclose(f["snapshots"][name]["0001/position"][()],
+                                       g["snapshots"][name]["position"][()], atol=1e-10)
     # The two cases differ (a batch that ran one case twice would pass the above).
     assert np.max(np.abs(swept["sensors/pressure"][0] - swept["sensors/pressure"][1])) > 10
 
@@ -121,21 +128,8 @@ def test_killed_sweep_resumes_to_the_uninterrupted_series(tmp_path):
     assert done.returncode == 0, done.stderr
     killed = tmp_path / "killed"
     proc = _sweep_cli(str(CONFIG), *SWEEP_SETS, "--out", str(killed), wait=False)
-    deadline = time.monotonic() + 400
     first = killed / "checkpoint_0000-0001.h5"
-    while time.monotonic() < deadline:
-        try:
-            if load_checkpoint(first).time >= 0.4:
-                break
-        except (FileNotFoundError, OSError, KeyError):
-            pass
-        assert proc.poll() is None, proc.stderr.read()
-        time.sleep(0.05)
-    else:
-        proc.kill()
-        pytest.fail("no checkpoint appeared")
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
+    kill_after_checkpoint(proc, first, 0.4)
     ckpt = load_checkpoint(first)
     assert 0.4 <= ckpt.time < 1.2
     with h5py.File(killed / "results.h5", "r") as f:

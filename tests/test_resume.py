@@ -9,17 +9,14 @@ e.g. a rebuilt instead of a restored neighbour list, changes the float32 sums an
 
 from __future__ import annotations
 
-import os
-import signal
 import subprocess
 import sys
-import time
 
 import h5py
 import numpy as np
 import pytest
 
-from helpers import make_scene
+from helpers import kill_after_checkpoint, make_scene
 from jaxslosh.engine.checkpoint import load_checkpoint
 from jaxslosh.output.results import load_results
 from jaxslosh.scene import scene_to_toml
@@ -61,22 +58,7 @@ def _read(path):
 
 
 def _kill_after_checkpoint(config, out, t_min):
-    proc = _cli(str(config), "--out", str(out), wait=False)
-    deadline = time.monotonic() + 240
-    while time.monotonic() < deadline:
-        try:
-            if load_checkpoint(out).time >= t_min:
-                break
-        except (FileNotFoundError, OSError, KeyError):
-            pass
-        assert proc.poll() is None, proc.stderr.read()
-        time.sleep(0.05)
-    else:
-        proc.kill()
-        pytest.fail("no checkpoint appeared")
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
-    assert proc.returncode == -signal.SIGKILL
+    kill_after_checkpoint(_cli(str(config), "--out", str(out), wait=False), out, t_min, 240)
 
 
 def test_sigkill_and_resume_equals_the_uninterrupted_run(config, reference, tmp_path):

@@ -168,6 +168,7 @@ class ResultsWriter(_H5Writer):
         g = self.file.create_group(f"snapshots/{self.n_snapshots:05d}")
         g.attrs["time"] = float(time)
         g.attrs["step"] = int(step)
+        g.attrs["row"] = int(row)
         for k, v in fields.items():
             g.create_dataset(k, data=np.asarray(v)[0])
         if "xdmf/vertices" not in self.file and "position" in fields:
@@ -281,7 +282,8 @@ def load_results(path: str | Path) -> Results | SweepResults:
 #     cases/group (C,)        the compiled batch group of each case
 #     cases/dt, cases/n_fluid, cases/n_wall, cases/h, cases/sound_speed (C,)   (SPH)
 #     cases/config_toml (C,)  the resolved scene of each case
-#     snapshots/<k>/<c>/      position, velocity, density, pressure of case c; attrs time
+#     snapshots/<k>/<c>/      position, velocity, density, pressure of case c (k numbered as
+#                             a run's, in time order); attrs time, step, row
 
 
 class SweepWriter(_H5Writer):
@@ -413,8 +415,21 @@ class SweepWriter(_H5Writer):
     def snapshot(self, cases, row: int, time: float, step: int,
                  fields: dict[str, np.ndarray]) -> None:
         """Particle fields of the listed cases (arrays (len(cases), Nf, ...)) at output
-        ``row`` (a resumed sweep overwrites what it recomputes)."""
-        g = self.file.require_group(f"snapshots/{row:06d}")
+        ``row`` (a resumed sweep overwrites what it recomputes). Snapshots are numbered as a
+        run's, ``snapshots/<k:05d>/`` in time order, with one subgroup per case."""
+        snaps = self.file["snapshots"]
+        known = [int(r) for r in snaps.attrs.get("rows", [])]
+        rows = sorted(set(known) | {row})
+        if row not in known:
+            snaps.attrs["rows"] = np.asarray(rows, np.int64)
+            # A row before others (groups with other snapshot intervals): renumber the later
+            # snapshots, last first so that no name is taken twice.
+            for name in sorted(snaps, reverse=True):
+                j = rows.index(int(snaps[name].attrs["row"]))
+                if j != int(name):
+                    snaps.move(name, f"{j:05d}")
+        g = snaps.require_group(f"{rows.index(row):05d}")
+        g.attrs["row"] = int(row)
         g.attrs["time"] = float(time)
         g.attrs["step"] = int(step)
         for j, case in enumerate(cases):
