@@ -64,7 +64,7 @@ def _timed(sim, inputs, devices, width, outputs, n_chunks):
         jax.device_put, device=jax.sharding.NamedSharding(mesh,
                                                           jax.sharding.PartitionSpec("case"))))
     sys = sim.system
-    start = jax.vmap(lambda i: jax.numpy.concatenate([i.position, i.wall_position]))(inputs)
+    start = jax.vmap(sim.all_positions)(inputs, inputs.position)
     nbrs = sys.neighbors.allocate_batch(start)
     nbrs = place(sys.neighbors.allocate_batch(start, int(nbrs.max_occupancy * 1.3)))
     inputs = place(inputs)

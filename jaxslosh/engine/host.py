@@ -200,7 +200,7 @@ def advance(batch: Batch, writer, *, mesh=None, width: int = 1,
     rows_fn = jax.jit(jax.vmap(sim.rows))
     chunk_fn = jax.jit(functools.partial(batch_chunk, sim, mesh=mesh, width=width),
                        static_argnums=3)
-    all_positions = jax.jit(jax.vmap(lambda i, q: jnp.concatenate([q, i.wall_position])))
+    all_positions = jax.jit(jax.vmap(sim.all_positions))
 
     def allocate(positions, capacity=None, exact=False):
         return place(sys.neighbors.allocate_batch(fetch(positions), capacity, exact))

@@ -149,6 +149,10 @@ class Simulation:
             initial_density=inputs.density, wall_position=inputs.wall_position)
 
     # ------------------------------------------------------------------ one case
+    def all_positions(self, inputs: CaseInputs, fluid_position):
+        """Fluid then wall positions (N, 2) of a case: the layout of its neighbour list."""
+        return self.bound(inputs).all_positions(fluid_position)
+
     def init(self, inputs: CaseInputs, nbrs) -> SPHState:
         """The initial state, with the rates at t = 0 for the first kick."""
         return self.bound(inputs).init(nbrs=nbrs)[0]

@@ -386,10 +386,6 @@ class SweepWriter(_H5Writer):
             ds[idx, row:row + values.shape[1]] = values
         self.file.flush()
 
-    def write_rows(self, cases, row: int, series: dict[str, np.ndarray]) -> None:
-        """Rows ``row, row + 1, ...`` of the listed cases: arrays (len(cases), n, ...)."""
-        self.write(cases, row, None, series)
-
     def set_case_status(self, case: int, status: str) -> None:
         self.file["cases/status"][case] = status
         self.file.flush()
