@@ -13,6 +13,7 @@ nav:
   - Home: index.md
   - Install: install.md
   - Scenes: scenes.md
+  - Tank motion: motion.md
   - Models and auto: models.md
   - Sweeps: sweeps.md
   - Calibration: calibration.md

@@ -41,6 +41,8 @@ _API = {
     "SweepError": "studies.sweep", "sweep": "studies.sweep",
     "calibrate": "studies.calibration", "CalibrationError": "studies.calibration",
     "use_host_devices": "runtime", "JaxsloshError": "errors", "RecordError": "output.records",
+    "ensemble_statistics": "studies.statistics", "make_motion": "motion",
+    "MotionRecordError": "motion",
 }
 __all__ = [*_API, "__version__"]
 

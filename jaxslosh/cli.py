@@ -19,11 +19,15 @@
     jaxslosh check CONFIG [--set k=v ...]
         jaxslosh.load_scene(CONFIG, {k: v, ...})
     jaxslosh plot DIR [--record CSV] [--out FILE]
-        jaxslosh.output.plot.plot_results(DIR, record=CSV, out=FILE)   (plot_sweep for a sweep)
+        jaxslosh.output.plot.plot_results(DIR, record=CSV, out=FILE)   (plot_sweep for a sweep,
+        and plot_exceedance(DIR) where it has ensemble statistics)
+    jaxslosh stats DIR [--t-start S]
+        jaxslosh.studies.statistics.ensemble_statistics(DIR, t_start=S)   (writes statistics/)
     jaxslosh docs [--out FILE] [--check]
         jaxslosh.scene.write_reference(FILE)          (the scene-key reference page)
-    jaxslosh chart speed-accuracy [--out DIR] [--dx ...] [--small-dx ...] [--quiet]
-        jaxslosh.studies.chart.speed_accuracy(DIR, dx=..., small_dx=...)
+    jaxslosh chart speed-accuracy [--out DIR] [--dx ...] [--small-dx ...] [--reference CONFIG]
+                   [--quiet]
+        jaxslosh.studies.chart.speed_accuracy(DIR, dx=..., small_dx=..., reference=CONFIG)
     jaxslosh calibrate CONFIG [--set k=v ...] [--record CSV] --param NAME[=START]
                        [--param ...] [--window T0 T1] [--iterations N] [--learning-rate LR]
                        [--segment S] [--out DIR] [--no-evaluate] [--quiet]
@@ -114,6 +118,11 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("run_dir")
     pl.add_argument("--record", default=None, help="CSV record (t_s, eta_m) to compare with")
     pl.add_argument("--out", default=None, help="PNG path (default DIR/probes.png)")
+    st = sub.add_parser("stats", help="ensemble statistics of a sweep (crest and sensor-peak "
+                        "exceedance, Weibull and GEV fits) into DIR/results.h5")
+    st.add_argument("run_dir")
+    st.add_argument("--t-start", type=float, default=None, help="start of the statistics "
+                    "(s; default: the end of the motions' ramps)")
     ca = sub.add_parser("calibrate", help="fit continuous parameters to a probe record by "
                         "gradient descent through the run; writes DIR/calibration.h5")
     ca.add_argument("config", help="scene TOML file")
@@ -144,6 +153,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="SPH resolutions on the Faltinsen scene")
     ch.add_argument("--small-dx", type=float, nargs="+", default=[0.04, 0.03, 0.02, 0.015],
                     help="SPH resolutions on the small-amplitude scene")
+    ch.add_argument("--reference", default=None, metavar="CONFIG", help="scene of panel (c), "
+                    "SPH against linear theory (default configs/small_amplitude.toml)")
     ch.add_argument("--quiet", action="store_true")
     dc = sub.add_parser("docs", help="write the scene-key reference (docs/scenes.md) from the "
                         "declarations the validator uses")
@@ -214,7 +225,8 @@ def main(argv: list[str] | None = None) -> int:
 
             png, csv_path, rows, order = speed_accuracy(args.out, dx=tuple(args.dx),
                                                         small_dx=tuple(args.small_dx),
-                                                        progress=not args.quiet)
+                                                        progress=not args.quiet,
+                                                        reference=args.reference)
             print(f"{'model':14s} {'dx':>6s} {'particles':>9s} {'wall s':>8s} {'RMS m':>8s} "
                   f"{'corr':>6s} {'err/lin':>8s}")
             for r in rows:
@@ -225,12 +237,19 @@ def main(argv: list[str] | None = None) -> int:
             print(f"observed order of convergence (small amplitude): {order:.2f}")
             print(f"wrote {png} and {csv_path}")
             return 0
+        if args.command == "stats":
+            return _stats(args)
         if args.command == "plot":
             from jaxslosh.output.plot import plot_results, plot_sweep
             from jaxslosh.output.results import SweepResults, load_results
 
-            if isinstance(load_results(args.run_dir), SweepResults):
+            res = load_results(args.run_dir)
+            if isinstance(res, SweepResults):
                 print(f"wrote {plot_sweep(args.run_dir, out=args.out)}")
+                if res.statistics:
+                    from jaxslosh.output.plot import plot_exceedance
+
+                    print(f"wrote {plot_exceedance(args.run_dir)}")
                 return 0
             png, metrics = plot_results(args.run_dir, record=args.record, out=args.out)
             print(f"wrote {png}")
@@ -243,6 +262,26 @@ def main(argv: list[str] | None = None) -> int:
     except FileNotFoundError as exc:
         return _fail(str(exc), 2)
     return 1
+
+
+def _stats(args) -> int:
+    from jaxslosh.output.plot import plot_exceedance
+    from jaxslosh.studies.statistics import ensemble_statistics
+
+    try:
+        s = ensemble_statistics(args.run_dir, t_start=args.t_start)
+    except ValueError as exc:
+        return _fail(str(exc), 2)
+    for p, crest in enumerate(s.crests):
+        k, scale = s.weibull[p]
+        print(f"probe {p}: {crest.size} crests after t = {s.t_start:g} s, largest "
+              f"{np.nanmax(s.max_crest[:, p]) if crest.size else float('nan'):.4f} m; Weibull "
+              f"k = {k:.3f}, scale = {scale:.4f} m")
+    for j in range(s.sensor_peak.shape[1]):
+        print(f"sensor {j}: peak {np.nanmax(s.sensor_peak[:, j]):.1f} Pa (largest of "
+              f"{int(np.sum(np.isfinite(s.sensor_peak[:, j])))} cases)")
+    print(f"wrote statistics/ into {args.run_dir}/results.h5 and {plot_exceedance(args.run_dir)}")
+    return 0
 
 
 def _scene(args):
@@ -268,6 +307,10 @@ def _check(args) -> int:
             for c in members:
                 print(f"  case {c.index:3d}  group {g}  {c.label}")
         print("the base scene:")
+    from jaxslosh.motion.frame import describe
+
+    for line in describe(scene):
+        print(f"  {line}")
     if scene.model == "auto":
         from jaxslosh.modal import choose_model
 

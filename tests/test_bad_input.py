@@ -54,6 +54,8 @@ WRONG_TYPE = {
     "center": st.one_of(st.floats(0, 1), st.booleans(), text.filter(
         lambda s: s not in ("bottom", "surface"))),
     "damping": st.one_of(text, st.booleans()),
+    "strs": st.one_of(text, st.booleans(), st.lists(st.integers(0, 9), min_size=1,
+                                                    max_size=2)),
 }
 
 
@@ -72,8 +74,8 @@ def _toml(data: dict) -> str:
 def _with(data: dict, section: str, key: str, value) -> dict:
     out = {s: (dict(t) if isinstance(t, dict) else t) for s, t in data.items()}
     out.setdefault(section, {})
-    if section == "surge" or section == "pitch":
-        out[section].setdefault("amplitude" if section == "surge" else "amplitude_deg", 1.0)
+    if section in ("surge", "heave", "pitch"):
+        out[section].setdefault("amplitude_deg" if section == "pitch" else "amplitude", 1.0)
         if key not in ("period", "frequency", "frequency_ratio"):
             out[section].setdefault("frequency_ratio", 0.9)
     if section == "record":

@@ -14,9 +14,9 @@ def test_shipped_record_is_sorted_and_deduplicated():
 
 
 @pytest.mark.parametrize("text,match", [
-    ("t,eta\n0.1,0.2\n0.2,abc\n", "not two numbers"),
-    ("t,eta\n0.1,0.2,0.3\n0.2,0.1\n", "expected two finite numbers"),
-    ("t,eta\n0.1,0.2\n", "at least two"),
+    ("t,eta\n0.1,0.2\n0.2,abc\n", ":3: not a row of numbers"),
+    ("t,eta\n0.1,0.2,0.3\n0.2,0.1\n", ":2: 3 columns, expected 2"),
+    ("t,eta\n0.1,0.2\n", "at least 2 data rows"),
     ("t,eta\n0.1,nan\n0.2,0.1\n", "finite"),
 ])
 def test_malformed_record_names_the_line(tmp_path, text, match):

@@ -6,10 +6,17 @@ Odd modes n = 1, 3, ..., 2N - 1 (eq. 11 for omega_n):
 
     k_n = n pi / l,   omega_n^2 = g k_n tanh(k_n d)
     zeta(x', t) = sum_n zeta_n(t) sin(k_n x')
-    zeta_n'' + 2 xi_n omega_n zeta_n' + omega_n^2 zeta_n
-        = -P_n [x_s'' + g theta + (z_r + S_n) theta'']
+    zeta_n'' + 2 xi_n omega_n zeta_n' + omega_n^2 (1 + z_s'' / g) zeta_n
+        = -P_n [x_s'' + (g + z_s'') theta + (z_r + S_n) theta'']
     P_n = 4 (-1)^((n-1)/2) tanh(k_n d) / (l k_n),   S_n = (2 / k_n) tanh(k_n d / 2)
-    zeta_n(0) = 0,   zeta_n'(0+) = -P_n [x_s'(0+) + (z_r + S_n) theta'(0+)]   (impulsive start)
+    zeta_n(0) = -a (-1)^((n-1)/2) for the [initial] surface d + a cos(n pi x / l) of odd n,
+        else 0;   zeta_n'(0+) = -P_n [x_s'(0+) + (z_r + S_n) theta'(0+)]   (impulsive start)
+
+Heave z_s(t) enters as the time-varying gravity g + z_s'' of the tank frame: the surface
+condition phi_t + (g + z_s'') zeta = 0 with zeta_t = phi_z gives the stiffness term. Under
+z_s = A_h cos(Omega t) it is Mathieu's equation zeta'' + omega_n^2 (1 - eps cos Omega t) zeta
+= 0, eps = A_h Omega^2 / g, unstable near Omega = 2 omega_n with growth rate eps omega_n / 4
+(docs/motion.md).
 
 z_r is the height of the rotation centre above the still surface (z_r = -d: bottom centre).
 The horizontal offset of the centre from x' = 0 only adds a uniform vertical acceleration,
@@ -55,7 +62,7 @@ import numpy as np
 
 from jaxslosh.motion import Motion, make_motion
 from jaxslosh.runtime import with_float64
-from jaxslosh.scene import Scene
+from jaxslosh.scene import Scene, SceneError
 
 __all__ = ["ModalBasis", "modal_basis", "ModalSolution", "solve_modal", "probe_elevation",
            "wall_elevation", "sensor_pressure", "closed_form_surge", "damping_ratios",
@@ -129,6 +136,24 @@ class ModalSolution:
     beta2_rate: jax.Array
 
 
+def initial_amplitudes(scene: Scene) -> np.ndarray:
+    """zeta_n(0) (N,) in m of the [initial] surface z = d + a cos(m pi x / l) (m odd):
+    cos(m pi x / l) = -(-1)^((m-1)/2) sin(k_m x'), so zeta_m(0) = -a (-1)^((m-1)/2). An even
+    mode is not in the odd basis: a SceneError."""
+    modes = scene.modal_settings.modes
+    out = np.zeros(modes)
+    init = scene.initial
+    if init is None or init.surface_amplitude == 0.0:
+        return out
+    m = init.surface_mode
+    if m % 2 == 0 or (m + 1) // 2 > modes:
+        raise SceneError(f"initial.surface_mode: the modal tier has the odd modes "
+                         f"1..{2 * modes - 1} (got {m}); use model = \"sph\", or an odd mode "
+                         "within modal.modes")
+    out[(m - 1) // 2] = -init.surface_amplitude * (-1.0) ** ((m - 1) // 2)
+    return out
+
+
 def _rotation_height(scene: Scene) -> float:
     """z_r (m): height of the rotation centre above the still surface."""
     return scene.pitch_center[1] - scene.fluid.depth
@@ -154,16 +179,20 @@ def solve_modal(scene: Scene, times, damping=None, second_order: bool = False,
     g = scene.fluid.gravity
 
     def forcing(t):
+        """(-P_n [x_s'' + g_eff theta + (z_r + S_n) theta''], g_eff / g) at t."""
         _, _, xsdd = motion.surge_kinematics(t)
+        _, _, zsdd = motion.heave_kinematics(t)
         theta, _, thdd = motion.pitch_kinematics(t)
-        return -P * (xsdd + g * theta + (z_r + S) * thdd)
+        return -P * (xsdd + (g + zsdd) * theta + (z_r + S) * thdd), 1.0 + zsdd / g
 
     def rhs(t, y, xi):
         zeta, rate, b2, b2_rate = y
-        acc = forcing(t) - 2 * xi * omega * rate - omega**2 * zeta
+        force, gravity_factor = forcing(t)
+        acc = force - 2 * xi * omega * rate - omega**2 * gravity_factor * zeta
         if second_order:
             beta1, beta1_rate, beta1_acc = -zeta[0], -rate[0], -acc[0]
-            b2_acc = (-basis.omega2**2 * b2 - 2 * xi[0] * basis.omega2 * b2_rate
+            b2_acc = (-basis.omega2**2 * gravity_factor * b2
+                      - 2 * xi[0] * basis.omega2 * b2_rate
                       - basis.d4 * beta1 * beta1_acc - basis.d5 * beta1_rate**2)
         else:
             b2_acc = jnp.zeros_like(b2)
@@ -174,14 +203,17 @@ def solve_modal(scene: Scene, times, damping=None, second_order: bool = False,
     _, thd0, _ = motion.pitch_kinematics(t0)
     rate0 = -P * (xsd0 + (z_r + S) * thd0)
     zero = jnp.zeros((), jnp.float64)
-    y0 = (jnp.zeros_like(rate0), rate0, zero, zero)
-    jumps = [r for r in (scene.surge.ramp if scene.surge else 0.0,
-                         scene.pitch.ramp if scene.pitch else 0.0) if r > 0]
+    y0 = (jnp.asarray(initial_amplitudes(scene)), rate0, zero, zero)
+    jumps = [r for r in motion.jump_times if 0 < r < t_last]
     controller = diffrax.PIDController(rtol=rtol, atol=atol)
     if jumps:
         controller = diffrax.ClipStepSizeController(controller, jump_ts=jnp.asarray(jumps))
     t1 = times[-1]
-    n_steps = int(200 * t_last * basis.omega[-1] / (2 * math.pi)) + 10000
+    # A record's interpolant has a kink in its acceleration at every sample: steps shrink
+    # there, so the step budget counts the samples the run crosses.
+    knots = sum(int(np.asarray(getattr(q, "knots", ())).size)
+                for q in (motion.surge, motion.heave, motion.pitch))
+    n_steps = int(200 * t_last * basis.omega[-1] / (2 * math.pi)) + 10000 + 8 * knots
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(rhs), diffrax.Dopri8(), t0=t0, t1=t1, dt0=1e-3, y0=y0, args=xi,
         saveat=diffrax.SaveAt(ts=times), stepsize_controller=controller, max_steps=n_steps)
@@ -260,13 +292,15 @@ def sensor_pressure(scene: Scene, sol: ModalSolution, motion: Motion | None = No
     basis = _scene_basis(scene)
     rho, g, d, l = scene.fluid.density, scene.fluid.gravity, scene.fluid.depth, scene.tank.length
     _, _, xsdd = jax.vmap(motion.surge_kinematics)(t)
+    _, _, zsdd = jax.vmap(motion.heave_kinematics)(t)
     theta, _, thdd = jax.vmap(motion.pitch_kinematics)(t)
+    g = g + zsdd              # (T,) the tank frame's gravity under heave
     xp, zp = points[:, 0] - l / 2, points[:, 1] - d
     c = jnp.asarray(basis.c)
     depth_factor = np.cosh(np.outer(np.minimum(zp, 0.0) + d, basis.k)) / np.cosh(basis.k * d)
     shape = jnp.asarray(np.sin(np.outer(xp, basis.k)) * depth_factor)          # (S, N)
-    phi_rate = -g * sol.zeta - c[None, :] * (xsdd + g * theta)[:, None]         # (T, N)
-    p = (-rho * g * (zp[None, :] + theta[:, None] * xp[None, :])
+    phi_rate = -g[:, None] * sol.zeta - c[None, :] * (xsdd + g * theta)[:, None]  # (T, N)
+    p = (-rho * g[:, None] * (zp[None, :] + theta[:, None] * xp[None, :])
          - rho * (xsdd[:, None] * xp[None, :] + phi_rate @ shape.T))
     if motion.pitch is not None:
         psi = _rotation_potential(scene)(np.stack([points[:, 0], np.minimum(points[:, 1], d)],
@@ -351,7 +385,7 @@ def choose_model(scene: Scene) -> dict:
     crest = float(np.max(np.asarray(wall_elevation(scene, second))))
     steepness = math.pi / scene.tank.length * amplitude
     headroom = scene.tank.height - scene.fluid.depth
-    sigmas = [scene.motion_frequency(m) for m in (scene.surge, scene.pitch) if m is not None]
+    sigmas = list(scene.harmonic_frequencies)
     detuning = min((abs(s / scene.omega1 - 1.0) for s in sigmas), default=float("inf"))
     beat = min((2 * math.pi / abs(scene.omega1 - s) for s in sigmas if s != scene.omega1),
                default=float("inf"))

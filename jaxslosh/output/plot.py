@@ -108,13 +108,74 @@ def plot_sweep(run_dir: str | Path, out: str | Path | None = None, probe: int = 
         ax.set_xlabel(key or "case")
         ax.set_ylabel(f"max elevation at x = {res.probe_x[probe]:g} m (m)")
         ax.legend()
-    fig.suptitle(f"{res.attrs.get('name', '')}: {n} cases ({res.attrs.get('model', '')}), "
-                 f"status {res.status[:40]}", fontsize=10)
+    return _finish(fig, f"{res.attrs.get('name', '')}: {n} cases ({res.attrs.get('model', '')})"
+                   f", status {res.status[:40]}", Path(out) if out else run_dir / "sweep.png")
+
+
+def _finish(fig, title: str, png: Path) -> Path:
+    """Title, lay out, save at 110 dpi and close a figure; returns the PNG path."""
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    png = Path(out) if out else run_dir / "sweep.png"
     fig.savefig(png, dpi=110)
     plt.close(fig)
     return png
+
+
+def plot_exceedance(run_dir: str | Path, out: str | Path | None = None) -> Path:
+    """Plot the ensemble statistics of a sweep (``statistics/`` of its results.h5,
+    :mod:`jaxslosh.studies.statistics`): per probe the exceedance probability of the pooled
+    crests with the fitted Weibull law, and of each case's largest crest (and each sensor's
+    peak) with the fitted GEV law. Writes ``DIR/exceedance.png``."""
+    from scipy import stats as st
+
+    res = load_results(run_dir)
+    run_dir = res.path.parent
+    s = getattr(res, "statistics", None)
+    if not s:
+        raise ValueError(f"{run_dir}: no ensemble statistics in results.h5 (run "
+                         "'jaxslosh stats DIR' first)")
+    from jaxslosh.studies.statistics import exceedance
+
+    n_probes = len(res.probe_x)
+    n_sensors = s["sensors/peak"].shape[1]
+    panels = n_probes + (1 if n_sensors else 0)
+    fig, axes = plt.subplots(1, panels, figsize=(5.2 * panels, 4.2), squeeze=False)
+    n_cases = int(np.sum(np.isfinite(s["probes/max_crest"][:, 0]))) if n_probes else 0
+    for p in range(n_probes):
+        ax = axes[0, p]
+        x, q = exceedance(s["probes/crests"][p])
+        ax.semilogy(x, q, ".", ms=3, color="C0", label=f"crests ({x.size} in {n_cases} cases)")
+        k, scale = s["probes/weibull"][p]
+        if np.isfinite(k) and x.size:
+            xx = np.linspace(0, x.max() * 1.2, 200)
+            ax.semilogy(xx, np.exp(-(xx / scale) ** k), "-", color="C0", lw=1,
+                        label=f"Weibull k = {k:.2f}, s = {scale:.3g} m")
+        xm, qm = exceedance(s["probes/max_crest"][:, p])
+        ax.semilogy(xm, qm, "s", ms=4, color="C3", label="largest crest per case")
+        c, loc, sc = s["probes/max_crest_gev"][p]
+        if np.isfinite(c) and xm.size:
+            xx = np.linspace(xm.min() * 0.8, xm.max() * 1.2, 200)
+            ax.semilogy(xx, st.genextreme.sf(xx, c, loc, sc), "--", color="C3", lw=1,
+                        label="GEV fit")
+        ax.set_xlabel(f"crest at x = {res.probe_x[p]:g} m (m)")
+        ax.set_ylabel("exceedance probability")
+        ax.set_ylim(bottom=max(1e-4, 0.5 / max(x.size, 1)))
+        ax.legend(fontsize=7)
+    if n_sensors:
+        ax = axes[0, -1]
+        for j in range(n_sensors):
+            xm, qm = exceedance(s["sensors/peak"][:, j])
+            ax.semilogy(xm, qm, "o", ms=4, color=f"C{j}", label=f"sensor {j} peaks")
+            c, loc, sc = s["sensors/peak_gev"][j]
+            if np.isfinite(c) and xm.size:
+                xx = np.linspace(xm.min() * 0.8, xm.max() * 1.2, 200)
+                ax.semilogy(xx, st.genextreme.sf(xx, c, loc, sc), "--", color=f"C{j}", lw=1)
+        ax.set_xlabel("peak pressure (Pa)")
+        ax.set_ylabel("exceedance probability")
+        ax.legend(fontsize=7)
+    return _finish(fig, f"{res.attrs.get('name', '')}: ensemble of {len(res.labels)} cases, "
+                   f"statistics after t = {s['t_start']:.3g} s",
+                   Path(out) if out else run_dir / "exceedance.png")
 
 
 def plot_calibration(out_dir: str | Path) -> list[Path]:

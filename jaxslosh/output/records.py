@@ -9,7 +9,8 @@ import numpy as np
 
 from jaxslosh.errors import JaxsloshError
 
-__all__ = ["RecordError", "load_record", "resolve_record", "check_record", "compare"]
+__all__ = ["RecordError", "numeric_rows", "load_record", "resolve_record", "check_record",
+           "compare"]
 
 
 class RecordError(JaxsloshError, ValueError):
@@ -29,32 +30,44 @@ def resolve_record(name: str, scene_source: str | None = None) -> Path:
                       f"{', '.join(str(c) for c in candidates)})")
 
 
-def load_record(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """(t (s), elevation (m)) from a CSV with two numeric columns; lines starting with '#' and a
-    header line are skipped. Times are sorted and duplicated times averaged (digitized records
-    have both)."""
+def numeric_rows(path: str | Path, n_columns: int | None = None, error: type = RecordError,
+                 min_rows: int = 2, what: str = "record") -> tuple[np.ndarray, list[int]]:
+    """The numeric rows (R, C) of a delimited text file (commas, semicolons or whitespace) and
+    their line numbers. Blank lines, ``#`` and ``//`` comments and the header lines before the
+    first numeric row are skipped; every row must have ``n_columns`` (default: the first
+    row's) finite numbers. A problem raises ``error`` naming the file and the line."""
     path = Path(path)
     if not path.is_file():
-        raise RecordError(f"{path}: record file not found")
-    rows = []
+        raise error(f"{path}: {what} file not found")
+    rows, lines = [], []
     for lineno, line in enumerate(path.read_text().splitlines(), 1):
         s = line.strip()
-        if not s or s.startswith("#"):
+        if not s or s.startswith("#") or s.startswith("//"):
             continue
-        parts = [p.strip() for p in s.replace(";", ",").split(",")]
+        sep = "," if "," in s else ";" if ";" in s else None
+        parts = [p.strip() for p in s.split(sep)] if sep else s.split()
         try:
             vals = [float(p) for p in parts]
         except ValueError:
-            if not rows:  # a header line
+            if not rows:   # a header line
                 continue
-            raise RecordError(f"{path}:{lineno}: not two numbers: {s!r}") from None
-        if len(vals) != 2 or not all(np.isfinite(vals)):
-            raise RecordError(f"{path}:{lineno}: expected two finite numbers (t, eta), "
-                              f"got {s!r}")
+            raise error(f"{path}:{lineno}: not a row of numbers: {s!r}") from None
+        expected = n_columns if n_columns is not None else (len(rows[0]) if rows else None)
+        if expected is not None and len(vals) != expected:
+            raise error(f"{path}:{lineno}: {len(vals)} columns, expected {expected}: {s!r}")
+        if not all(np.isfinite(vals)):
+            raise error(f"{path}:{lineno}: not finite: {s!r}")
         rows.append(vals)
-    if len(rows) < 2:
-        raise RecordError(f"{path}: needs at least two data rows (t, eta)")
-    data = np.asarray(rows)
+        lines.append(lineno)
+    if len(rows) < min_rows:
+        raise error(f"{path}: needs at least {min_rows} data rows (got {len(rows)})")
+    return np.asarray(rows, float), lines
+
+
+def load_record(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """(t (s), elevation (m)) from a CSV with two numeric columns (:func:`numeric_rows`).
+    Times are sorted and duplicated times averaged (digitized records have both)."""
+    data, _ = numeric_rows(path, 2, RecordError, 2, "record")
     t, inverse = np.unique(data[:, 0], return_inverse=True)
     eta = np.bincount(inverse, weights=data[:, 1]) / np.bincount(inverse)
     return t, eta

@@ -48,7 +48,8 @@ import h5py
 import numpy as np
 
 __all__ = ["ResultsWriter", "Results", "SweepWriter", "SweepResults", "load_results",
-           "load_if_complete", "HEALTH_SERIES", "write_calibration", "load_calibration"]
+           "load_if_complete", "HEALTH_SERIES", "write_calibration", "load_calibration",
+           "write_statistics"]
 
 # The health series every SPH run (and every case of a sweep) writes, one value per output.
 HEALTH_SERIES = ("max_density_error", "max_speed", "max_mach", "particles_outside",
@@ -284,6 +285,14 @@ def load_results(path: str | Path) -> Results | SweepResults:
 #     cases/config_toml (C,)  the resolved scene of each case
 #     snapshots/<k>/<c>/      position, velocity, density, pressure of case c (k numbered as
 #                             a run's, in time order); attrs time, step, row
+#     statistics/             ensemble statistics (jaxslosh.studies.statistics); attrs t_start
+#       probes/crests (P, M)        m, pooled zero-up-crossing crests, NaN-padded
+#       probes/crest_case (P, M)    the case of each crest (-1 padding)
+#       probes/max_crest (C, P)     m, each case's largest crest
+#       probes/weibull (P, 2)       Weibull shape k and scale (m) of the pooled crests
+#       probes/max_crest_gev (P, 3) GEV shape, location (m), scale (m) of the largest crests
+#       sensors/peak (C, S)         Pa, each case's sensor peak
+#       sensors/peak_gev (S, 3)     GEV shape, location (Pa), scale (Pa) of the peaks
 
 
 class SweepWriter(_H5Writer):
@@ -457,6 +466,7 @@ class SweepResults:
     energy: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)   # {name: (C, T)}
     peak_pressure: np.ndarray | None = None   # (C, T, S) Pa, every-step peak of each interval
     peak_time: np.ndarray | None = None       # (C, T, S) s
+    statistics: dict[str, Any] | None = None  # the statistics/ group, {"probes/...": array}
 
     @property
     def status(self) -> str:
@@ -519,7 +529,39 @@ def _load_sweep(path: Path, f) -> SweepResults:
         energy={k: f["energy"][k][()] for k in f["energy"] if k != "time"} if "energy" in f
         else {},
         peak_pressure=f["sensors/peak_pressure"][()] if "sensors/peak_pressure" in f else None,
-        peak_time=f["sensors/peak_time"][()] if "sensors/peak_time" in f else None)
+        peak_time=f["sensors/peak_time"][()] if "sensors/peak_time" in f else None,
+        statistics=_read_statistics(f) if "statistics" in f else None)
+
+
+def _read_statistics(f) -> dict[str, Any]:
+    g = f["statistics"]
+    out: dict[str, Any] = {"t_start": float(g.attrs["t_start"])}
+    g.visititems(lambda name, obj: out.__setitem__(name, obj[()])
+                 if isinstance(obj, h5py.Dataset) else None)
+    return out
+
+
+def write_statistics(path: str | Path, stats) -> None:
+    """Write an :class:`~jaxslosh.studies.statistics.EnsembleStatistics` as ``statistics/``
+    of the sweep results.h5 at ``path`` (replacing any earlier one)."""
+    width = max([len(c) for c in stats.crests] + [1])
+    crests = np.full((len(stats.crests), width), np.nan)
+    owner = np.full((len(stats.crests), width), -1, dtype=np.int64)
+    for p, (c, o) in enumerate(zip(stats.crests, stats.crest_case, strict=True)):
+        crests[p, :len(c)] = c
+        owner[p, :len(o)] = o
+    with h5py.File(path, "a") as f:
+        if "statistics" in f:
+            del f["statistics"]
+        g = f.create_group("statistics")
+        g.attrs["t_start"] = stats.t_start
+        for name, value in {"probes/crests": crests, "probes/crest_case": owner,
+                            "probes/max_crest": stats.max_crest,
+                            "probes/weibull": stats.weibull,
+                            "probes/max_crest_gev": stats.max_crest_gev,
+                            "sensors/peak": stats.sensor_peak,
+                            "sensors/peak_gev": stats.sensor_peak_gev}.items():
+            g.create_dataset(name, data=value)
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,10 +1,13 @@
 """Scenes: the TOML scene format, loaded into frozen dataclasses and validated before any compute.
 
-A scene file has the tables ``[tank] [fluid] [surge] [pitch] [numerics] [probes] [sensors] [run]``
-and the optional ``[initial]`` and ``[record]`` tables. Every key, its type, default, unit and
-allowed range is declared once, in the ``field(...)`` metadata of the dataclasses below; the
-README's scene reference is written from the same declarations. Units are SI throughout
-(metres, seconds, kilograms, radians per second) except where a key's name says ``_deg``.
+A scene file has the tables ``[tank] [fluid] [numerics] [probes] [sensors] [run]``, the motion
+tables ``[surge] [heave] [pitch]`` (harmonic), ``[irregular_surge] [irregular_heave]
+[irregular_pitch]`` (sea-state spectra) and ``[motion]`` (a measured record), at most one per
+degree of freedom, and the optional ``[initial]``, ``[record]``, ``[modal]`` and ``[sweep]``.
+Every key, its type, default, unit and allowed range is declared once, in the ``field(...)``
+metadata of the dataclasses below; the scene reference (docs/scenes.md) is written from the
+same declarations. Units are SI throughout (metres, seconds, kilograms, radians per second)
+except where a key's name says ``_deg``.
 
 Any problem is raised as :class:`SceneError`, whose message is one line that names the field
 (``section.key``) and says what is allowed.
@@ -29,7 +32,14 @@ __all__ = [
     "Tank",
     "Fluid",
     "Surge",
+    "Heave",
     "Pitch",
+    "IrregularSurge",
+    "IrregularHeave",
+    "IrregularPitch",
+    "MotionFile",
+    "MOTION_COLUMNS",
+    "MOTION_FORMATS",
     "Numerics",
     "Probes",
     "Sensors",
@@ -108,15 +118,10 @@ _START = ("sine", "rest")
 
 
 @dataclass(frozen=True)
-class Surge:
-    """Horizontal tank displacement along the inertial +x axis.
+class _Translation:
+    """Harmonic translation of the tank (the fields of [surge] and [heave])."""
 
-    start = "sine": x_s = A sin(omega t + phase) (paper eq. 12).
-    start = "rest": x_s = A [cos(omega t + phase) - cos(phase)] (zero initial velocity for
-    phase 0). ``ramp`` > 0 multiplies the displacement by a smooth 0 -> 1 ramp over that time.
-    """
-
-    amplitude: float = _f("float", doc="surge amplitude A_s", unit="m", lo=0)
+    amplitude: float = _f("float", doc="amplitude A", unit="m", lo=0)
     period: float | None = _f("float", None, doc="period T (one of period|frequency|"
                               "frequency_ratio)", unit="s", lo=0, lo_open=True)
     frequency: float | None = _f("float", None, doc="angular frequency omega", unit="rad/s",
@@ -126,6 +131,104 @@ class Surge:
     phase_deg: float = _f("float", 0.0, doc="initial phase epsilon", unit="deg")
     start: str = _f("str", "sine", doc="how the motion starts", choices=_START)
     ramp: float = _f("float", 0.0, doc="ramp-up time (0 = none)", unit="s", lo=0)
+
+
+@dataclass(frozen=True)
+class Surge(_Translation):
+    """Horizontal tank displacement along the inertial +x axis.
+
+    start = "sine": x_s = A sin(omega t + phase) (paper eq. 12).
+    start = "rest": x_s = A [cos(omega t + phase) - cos(phase)] (zero initial velocity for
+    phase 0). ``ramp`` > 0 multiplies the displacement by a smooth 0 -> 1 ramp over that time.
+    """
+
+
+@dataclass(frozen=True)
+class Heave(_Translation):
+    """Vertical tank displacement along the inertial +z axis (up), as [surge]: z_s = A sin(omega
+    t + phase), or the "rest" form. Heave modulates gravity in the tank frame, g -> g + zdd_s:
+    at omega = 2 omega_n the still surface is parametrically unstable (docs/motion.md)."""
+
+
+_SPECTRA = ("jonswap", "pierson_moskowitz")
+
+
+@dataclass(frozen=True)
+class _IrregularBase:
+    """Random-phase sea-state motion (:mod:`jaxslosh.motion.spectrum`)."""
+
+    peak_period: float | None = _f("float", None, doc="spectral peak period T_p (one of "
+                                   "peak_period|peak_frequency_ratio)", unit="s", lo=0,
+                                   lo_open=True)
+    peak_frequency_ratio: float | None = _f("float", None, doc="omega_p / omega1", lo=0,
+                                            lo_open=True)
+    spectrum: str = _f("str", "jonswap", doc="spectral shape (pierson_moskowitz: gamma = 1)",
+                       choices=_SPECTRA)
+    gamma: float = _f("float", 3.3, doc="JONSWAP peak enhancement factor", lo=1, hi=10)
+    components: int = _f("int", 128, doc="number of frequency components K", lo=4, hi=4096)
+    seed: int = _f("int", 0, doc="seed of the random phases (a [sweep] over seeds is an "
+                   "ensemble)", lo=0)
+    band: tuple[float, float] = _f("floats", [0.5, 3.0], doc="frequency band [lo, hi] in "
+                                   "units of the peak frequency")
+    ramp: float | None = _f("float", None, doc="ramp-up time (default: two peak periods)",
+                            unit="s", lo=0)
+
+
+@dataclass(frozen=True)
+class IrregularSurge(_IrregularBase):
+    """Irregular surge: a random-phase sum over a JONSWAP spectrum (q = x_s, m)."""
+
+    significant_amplitude: float = _f("float", 0.0, doc="significant amplitude 2 sqrt(m0) "
+                                      "(half the significant height)", unit="m", lo=0)
+
+
+@dataclass(frozen=True)
+class IrregularHeave(_IrregularBase):
+    """Irregular heave: a random-phase sum over a JONSWAP spectrum (q = z_s, m)."""
+
+    significant_amplitude: float = _f("float", 0.0, doc="significant amplitude 2 sqrt(m0) "
+                                      "(half the significant height)", unit="m", lo=0)
+
+
+@dataclass(frozen=True)
+class IrregularPitch(_IrregularBase):
+    """Irregular pitch (roll of a 2D section): a random-phase sum over a JONSWAP spectrum."""
+
+    significant_amplitude_deg: float = _f("float", 0.0, doc="significant amplitude 2 sqrt(m0)",
+                                          unit="deg", lo=0, hi=45)
+    center: str | tuple[float, float] = _f("center", "bottom",
+                                           doc='rotation centre "bottom" | "surface" | [x, z]',
+                                           unit="m")
+
+
+MOTION_FORMATS = ("table", "dualsphysics", "openfoam")
+MOTION_COLUMNS = ("t", "x", "z", "theta", "x_rate", "z_rate", "theta_rate", "x_acceleration",
+                  "z_acceleration", "theta_acceleration", "")
+
+
+@dataclass(frozen=True)
+class MotionFile:
+    """Tank motion from a measured record (:mod:`jaxslosh.motion.readers`): surge x, heave z
+    and pitch theta as q(t) = scale * record(t + time_shift), interpolated by a C2 cubic
+    spline (:mod:`jaxslosh.motion.tabulated`)."""
+
+    file: str = _f("str", "", doc="the record: a table (CSV, ';' or whitespace), a "
+                   "DualSPHysics mvrectfile or an OpenFOAM tabulated6DoFMotion file; a bare "
+                   "name is looked up beside the scene, then in the package data")
+    format: str = _f("str", "table", doc="file format", choices=MOTION_FORMATS)
+    columns: tuple[str, ...] = _f("strs", ["t", "x"], doc="table: name of each column in "
+                                  "file order, of " + " ".join(MOTION_COLUMNS[:-1])
+                                  + ' ("" skips one)')
+    rotation_file: str = _f("str", "", doc="dualsphysics: the mvrotfile (t;angle) of the "
+                            "rotation about +y")
+    angle_unit: str = _f("str", "deg", doc="unit of the angle columns", choices=("deg", "rad"))
+    center: str | tuple[float, float] = _f("center", "bottom",
+                                           doc='rotation centre "bottom" | "surface" | [x, z]',
+                                           unit="m")
+    scale: float = _f("float", 1.0, doc="factor on every column (calibratable)")
+    time_shift: float = _f("float", 0.0, doc="record time at the run's t = 0", unit="s")
+    cutoff: float = _f("float", 0.0, doc="low-pass cut-off of the columns that get "
+                       "differentiated (0 = none)", unit="Hz", lo=0)
 
 
 @dataclass(frozen=True)
@@ -314,7 +417,12 @@ class Scene:
     probes: Probes = field(default_factory=lambda: Probes())
     sensors: Sensors = field(default_factory=lambda: Sensors())
     surge: Surge | None = None
+    heave: Heave | None = None
     pitch: Pitch | None = None
+    irregular_surge: IrregularSurge | None = None
+    irregular_heave: IrregularHeave | None = None
+    irregular_pitch: IrregularPitch | None = None
+    motion: MotionFile | None = None
     initial: Initial | None = None
     record: Record | None = None
     modal: Modal | None = None
@@ -327,13 +435,30 @@ class Scene:
         """Lowest natural frequency omega_1 (rad/s), eq. (11)."""
         return natural_frequency(1, self.tank.length, self.fluid.depth, self.fluid.gravity)
 
-    def motion_frequency(self, motion: Surge | Pitch) -> float:
-        """Angular frequency (rad/s) of a surge or pitch table, whichever key it was given by."""
+    def motion_frequency(self, motion: Surge | Heave | Pitch) -> float:
+        """Angular frequency (rad/s) of a surge, heave or pitch table, whichever key it was
+        given by."""
         if motion.frequency is not None:
             return motion.frequency
         if motion.period is not None:
             return 2.0 * math.pi / motion.period
         return motion.frequency_ratio * self.omega1
+
+    def peak_frequency(self, table: IrregularSurge | IrregularHeave | IrregularPitch) -> float:
+        """Spectral peak angular frequency omega_p (rad/s) of an irregular table."""
+        if table.peak_period is not None:
+            return 2.0 * math.pi / table.peak_period
+        return table.peak_frequency_ratio * self.omega1
+
+    @property
+    def harmonic_frequencies(self) -> tuple[float, ...]:
+        """The angular frequencies (rad/s) of the harmonic motions ([surge], [heave], [pitch])
+        and the peak frequencies of the irregular ones."""
+        out = [self.motion_frequency(m) for m in (self.surge, self.heave, self.pitch)
+               if m is not None]
+        out += [self.peak_frequency(m) for m in (self.irregular_surge, self.irregular_heave,
+                                                 self.irregular_pitch) if m is not None]
+        return tuple(out)
 
     @property
     def modal_settings(self) -> Modal:
@@ -362,10 +487,12 @@ class Scene:
 
     @property
     def pitch_center(self) -> tuple[float, float]:
-        """Tank-fixed rotation centre (x, z) in m."""
-        if self.pitch is None:
+        """Tank-fixed rotation centre (x, z) in m, of whichever table rotates the tank ([pitch],
+        [irregular_pitch] or [motion]); the bottom centre if none does."""
+        table = self.pitch or self.irregular_pitch or self.motion
+        if table is None:
             return (0.5 * self.tank.length, 0.0)
-        c = self.pitch.center
+        c = table.center
         if c == "bottom":
             return (0.5 * self.tank.length, 0.0)
         if c == "surface":
@@ -385,7 +512,12 @@ _SECTIONS: dict[str, type] = {
     "tank": Tank,
     "fluid": Fluid,
     "surge": Surge,
+    "heave": Heave,
     "pitch": Pitch,
+    "irregular_surge": IrregularSurge,
+    "irregular_heave": IrregularHeave,
+    "irregular_pitch": IrregularPitch,
+    "motion": MotionFile,
     "numerics": Numerics,
     "probes": Probes,
     "sensors": Sensors,
@@ -459,6 +591,10 @@ def _parse_value(name: str, v: Any, meta: dict) -> Any:
         if not isinstance(v, list | tuple) or not all(_is_number(x) for x in v):
             raise _fail(name, f"must be a list of numbers (got {v!r})")
         return tuple(float(x) for x in v)
+    if kind == "strs":
+        if not isinstance(v, list | tuple) or not all(isinstance(x, str) for x in v):
+            raise _fail(name, f"must be a list of strings (got {v!r})")
+        return tuple(v)
     if kind == "points":
         ok = isinstance(v, list | tuple) and all(
             isinstance(p, list | tuple) and len(p) == 2 and all(_is_number(c) for c in p)
@@ -638,22 +774,101 @@ def _check_motion(scene: Scene, sec: str, m: Surge | Pitch) -> None:
         raise _fail(f"{sec}.ramp", f"must not exceed run.duration = {scene.run.duration:g} s")
 
 
+def _check_irregular(scene: Scene, sec: str, m) -> None:
+    given = [k for k in ("peak_period", "peak_frequency_ratio") if getattr(m, k) is not None]
+    if len(given) != 1:
+        raise _fail(f"{sec}.peak_period", "give exactly one of peak_period (s) | "
+                    f"peak_frequency_ratio (got {', '.join(given) if given else 'none'})")
+    if len(m.band) != 2 or not 0 < m.band[0] < m.band[1]:
+        raise _fail(f"{sec}.band", f"must be [lo, hi] with 0 < lo < hi (got {list(m.band)})")
+    if m.ramp is not None and m.ramp > scene.run.duration:
+        raise _fail(f"{sec}.ramp", f"must not exceed run.duration = {scene.run.duration:g} s")
+
+
+# The tables that can move each degree of freedom: at most one per scene.
+_MOVERS = {"x": ("surge", "irregular_surge"), "z": ("heave", "irregular_heave"),
+           "theta": ("pitch", "irregular_pitch")}
+
+
+def _check_motion_file(s: Scene) -> None:
+    """The [motion] record: its keys, its file (parsed now: a bad file fails before any
+    compute), that it moves no degree of freedom another table moves, and that it covers the
+    run."""
+    m = s.motion
+    if m.format == "dualsphysics":
+        if not (m.file or m.rotation_file):
+            raise _fail("motion.file", 'format = "dualsphysics" needs motion.file (an '
+                        "mvrectfile) and/or motion.rotation_file (an mvrotfile)")
+    elif not m.file:
+        raise _fail("motion.file", "is required in a [motion] table")
+    if m.rotation_file and m.format != "dualsphysics":
+        raise _fail("motion.rotation_file", 'is read only with format = "dualsphysics"')
+    if m.format == "table":
+        for i, c in enumerate(m.columns):
+            if c not in MOTION_COLUMNS:
+                raise _fail(f"motion.columns[{i}]", f"{c!r} is not a column name; allowed: "
+                            + ", ".join(repr(x) for x in MOTION_COLUMNS))
+        named = [c for c in m.columns if c]
+        dup = sorted({c for c in named if named.count(c) > 1})
+        if dup:
+            raise _fail("motion.columns", f"names {', '.join(dup)} more than once")
+        if "t" not in named or not set(named) & {"x", "z", "theta"}:
+            raise _fail("motion.columns", 'must name the time column "t" and at least one of '
+                        f'"x", "z", "theta" (got {list(m.columns)})')
+        for c in named:
+            base = c.split("_")[0]
+            if c != base and c != "t" and base not in named:
+                raise _fail("motion.columns", f"{c!r} needs the column {base!r} as well")
+    from jaxslosh.motion import MotionRecordError, load_motion_record  # no cycle at load
+
+    try:
+        record = load_motion_record(s)
+    except MotionRecordError as exc:
+        msg = str(exc)
+        raise MotionRecordError(msg if msg.startswith("motion.") else f"motion.file: {msg}"
+                                ) from None
+    for dof in record.degrees_of_freedom():
+        for sec in _MOVERS[dof]:
+            if getattr(s, sec) is not None:
+                raise _fail("motion.file", f"{record.source} moves {dof} (its "
+                            f"{dof} column), and so does [{sec}]: give each degree of "
+                            "freedom one source")
+    first, last = m.time_shift, m.time_shift + s.run.duration
+    t0, t1 = float(record.time[0]), float(record.time[-1])
+    tol = 1e-9 * max(1.0, abs(t1))
+    if first < t0 - tol or last > t1 + tol:
+        raise _fail("motion.file", f"{record.source}:{record.last_line}: the record covers "
+                    f"{t0:g}-{t1:g} s; the run reads {first:g}-{last:g} s (motion.time_shift "
+                    f"= {m.time_shift:g} s, run.duration = {s.run.duration:g} s): shorten the "
+                    "run or shift it into the record")
+
+
 def _check_consistency(s: Scene) -> None:
     """Checks that involve more than one field: geometry, motion, numerics, probes, output."""
     tank, fluid = s.tank, s.fluid
     if fluid.depth >= tank.height:
         raise _fail("fluid.depth", f"must be below tank.height = {tank.height:g} m "
                     f"(got {fluid.depth:g})")
-    if s.surge is not None:
-        _check_motion(s, "surge", s.surge)
-    if s.pitch is not None:
-        _check_motion(s, "pitch", s.pitch)
-        if isinstance(s.pitch.center, tuple):
-            cx, cz = s.pitch.center
+    for sec in ("surge", "heave", "pitch"):
+        if getattr(s, sec) is not None:
+            _check_motion(s, sec, getattr(s, sec))
+    for sec in ("irregular_surge", "irregular_heave", "irregular_pitch"):
+        if getattr(s, sec) is not None:
+            _check_irregular(s, sec, getattr(s, sec))
+    for harmonic_sec, irregular_sec in _MOVERS.values():
+        if getattr(s, harmonic_sec) is not None and getattr(s, irregular_sec) is not None:
+            raise _fail(irregular_sec, f"[{harmonic_sec}] and [{irregular_sec}] both move the "
+                        "tank in that degree of freedom: give one")
+    for sec in ("pitch", "irregular_pitch", "motion"):
+        table = getattr(s, sec)
+        if table is not None and isinstance(table.center, tuple):
+            cx, cz = table.center
             span = 10 * max(tank.length, tank.height)
             if abs(cx) > span or abs(cz) > span:
-                raise _fail("pitch.center", f"must lie within {span:g} m of the tank "
+                raise _fail(f"{sec}.center", f"must lie within {span:g} m of the tank "
                             f"(got [{cx:g}, {cz:g}])")
+    if s.motion is not None:
+        _check_motion_file(s)
     if s.modal is not None and isinstance(s.modal.damping, tuple) and \
             len(s.modal.damping) != s.modal.modes:
         raise _fail("modal.damping", f"a list needs one ratio per odd mode: {s.modal.modes} "
@@ -771,7 +986,8 @@ def _set_dotted(data: dict, key: str, value: Any) -> None:
     else:
         table[name] = value
         # Setting one way of giving a frequency or a sound speed replaces the others.
-        exclusive = [("period", "frequency", "frequency_ratio"), ("sound_speed", "mach")]
+        exclusive = [("period", "frequency", "frequency_ratio"), ("sound_speed", "mach"),
+                     ("peak_period", "peak_frequency_ratio")]
         for group in exclusive:
             if name in group:
                 for other in group:
@@ -900,7 +1116,7 @@ _SWEEP_KEYS = (
     ("sweep.labels", "list of str", "key=value pairs", "", "one human-readable label per case"),
     ("sweep.batch_size", "int", "all that fit in memory", "", "cases per jitted call"),
 )
-_KIND_NAMES = {"floats": "list of float", "points": "list of [x, z]",
+_KIND_NAMES = {"floats": "list of float", "strs": "list of str", "points": "list of [x, z]",
                "center": '"bottom" | "surface" | [x, z]', "damping": "float or list of float"}
 
 
@@ -940,7 +1156,10 @@ def reference_markdown() -> str:
               "\n\nA scene is a TOML file (see `configs/`); `--set section.key=value` or a dict "
               "given to `load_scene` overrides any key, read as TOML. Setting one of "
               "`period`, `frequency`, `frequency_ratio` replaces the others, likewise "
-              "`sound_speed` and `mach`. Units are SI; `_deg` keys are in degrees.\n\n")
+              "`sound_speed` and `mach`, and `peak_period` and `peak_frequency_ratio`. "
+              "Units are SI; `_deg` keys are in degrees. Each degree of freedom (surge, heave, "
+              "pitch) takes one source: a harmonic table, an irregular table or a column of "
+              "the [motion] record (docs/motion.md).\n\n")
     return header + "\n".join(lines) + "\n"
 
 

@@ -2,11 +2,11 @@
 
 All energies are per metre of tank breadth (J/m), powers in W/m. The budget is kept in the
 inertial (earth) frame, where it closes without fictitious forces. A tank-fixed point r is at
-X = x_s e_x + c + R(theta) (r - c) (:mod:`jaxslosh.motion`), so a fluid particle with
-tank-frame velocity v has the inertial velocity and height
+X = x_s e_x + z_s e_z + c + R(theta) (r - c) (:mod:`jaxslosh.motion`), so a fluid particle
+with tank-frame velocity v has the inertial velocity and height
 
-    U = xd_s e_x + R(theta) [v + thetad (-(z - c_z), x - c_x)]
-    Z = c_z + sin(theta) (x - c_x) + cos(theta) (z - c_z)
+    U = xd_s e_x + zd_s e_z + R(theta) [v + thetad (-(z - c_z), x - c_x)]
+    Z = z_s + c_z + sin(theta) (x - c_x) + cos(theta) (z - c_z)
 
 Every SPH pair force (pressure, eq. 8, and artificial viscosity, eq. 9) acts along r_ij, and
 the fluid-fluid ones are antisymmetric, so with F_iw the force of wall particle w on fluid
@@ -14,7 +14,7 @@ particle i the semi-discrete equations give exactly
 
     d/dt (KE + PE) = P_tank + P_pressure - D,
     KE = sum_i m_i |U_i|^2 / 2,  PE = sum_i m_i g Z_i,
-    P_tank = sum_{i,w} F_iw . U_w = xd_s [R F_wall]_x + thetad M_wall          (tank power)
+    P_tank = sum_{i,w} F_iw . U_w = xd_s [R F_wall]_x + zd_s [R F_wall]_z + thetad M_wall
     P_pressure = sum_i m_i v_i . a_i^pressure,   D = -sum_i m_i v_i . a_i^viscous >= 0
 
 with F_wall = sum_i m_i a_i^wall the total wall force on the liquid (tank frame) and
@@ -107,14 +107,19 @@ def _pitch_state(motion: Motion, t):
 
 def power_terms(motion: Motion, t, wall_force, wall_moment, pressure_power,
                 dissipation) -> PowerTerms:
-    """The powers (W/m) at time t (s): the tank's, xd_s [R F_wall]_x + thetad M_wall, from the
+    """The powers (W/m) at time t (s): the tank's, xd_s [R F_wall]_x + zd_s [R F_wall]_z
+    + thetad M_wall, from the
     total wall force on the liquid ``wall_force`` (2,) N/m and its moment about the rotation
     centre ``wall_moment`` (N m/m), both in the tank frame; the pressure power and the
     dissipation rate as given."""
     _, surge_velocity, _ = motion.surge_kinematics(t)
     theta, rate = _pitch_state(motion, t)
-    wall_force_x = jnp.cos(theta) * wall_force[0] - jnp.sin(theta) * wall_force[1]
-    return PowerTerms(tank=surge_velocity * wall_force_x + rate * wall_moment,
+    cos, sin = jnp.cos(theta), jnp.sin(theta)
+    tank = surge_velocity * (cos * wall_force[0] - sin * wall_force[1]) + rate * wall_moment
+    if motion.heave is not None:
+        _, heave_velocity, _ = motion.heave_kinematics(t)
+        tank = tank + heave_velocity * (sin * wall_force[0] + cos * wall_force[1])
+    return PowerTerms(tank=tank,
                       pressure=pressure_power, dissipation=dissipation)
 
 
@@ -139,6 +144,10 @@ def energies(motion: Motion, t, position, velocity, density, mass, params: SPHPa
     inertial_x = surge_velocity + cos * ux - sin * uz
     inertial_z = sin * ux + cos * uz
     height = motion.center[1] + sin * arm[:, 0] + cos * arm[:, 1]
+    if motion.heave is not None:
+        heave, heave_velocity, _ = motion.heave_kinematics(t)
+        inertial_z = inertial_z + heave_velocity
+        height = height + heave
     kinetic = 0.5 * jnp.sum(mass * (inertial_x**2 + inertial_z**2))
     potential = motion.gravity * jnp.sum(mass * height)
     return kinetic, potential, compression_energy(density, mass, params)

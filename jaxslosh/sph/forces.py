@@ -142,6 +142,7 @@ def momentum_coefficients(pairs: PairGeometry, rho_i, p_i, switch_i, rho_j, p_j,
     return m_j * (p_i[:, None] / rho_i[:, None] ** 2 + p_j / rho_j**2), m_j * visc
 
 
+@jax.custom_jvp
 def row_sums(*terms):
     """Row sums (over the neighbour slots, axis 1) of several (R, K) pair terms, as one variadic
     reduction: one pass over the pairs, with the terms' producers fused into it. (Measured on
@@ -153,6 +154,14 @@ def row_sums(*terms):
     return jax.lax.reduce(terms, zero, lambda a, b: tuple(x + y for x, y in zip(a, b,
                                                                               strict=True)),
                           (1,))
+
+
+@row_sums.defjvp
+def _row_sums_jvp(primals, tangents):
+    # The derivative of a sum is the sum of the tangents, written as plain sums: transposable
+    # (reverse mode) and defined for tangents that are symbolically zero (JAX's rule for the
+    # variadic reduce is not, e.g. for pair terms that do not depend on the parameter at t = 0).
+    return row_sums(*primals), tuple(jnp.sum(t, axis=1) for t in tangents)
 
 
 def pair_sum(coeff, pairs: PairGeometry, *extra):

@@ -84,15 +84,16 @@ def walls(scene: Scene, spacing: tuple[float, float]) -> np.ndarray:
 
 
 def _tank_velocity_at_start(scene: Scene):
-    """(surge velocity in tank axes (2,), pitch rate, centre) just after t = 0."""
+    """(surge + heave velocity in tank axes (2,), pitch rate, centre) just after t = 0."""
     motion = make_motion(scene)
     with float64():     # the motion's exact derivatives at t = 0+ (autodiff), in float64
         t0 = jnp.asarray(0.0, jnp.float64)
         _, xs_dot, _ = motion.surge_kinematics(t0)
+        _, zs_dot, _ = motion.heave_kinematics(t0)
         theta, rate, _ = motion.pitch_kinematics(t0)
     c, s = math.cos(float(theta)), math.sin(float(theta))
-    u = float(xs_dot)
-    return np.array([c * u, -s * u]), float(rate), np.asarray(motion.center)
+    u, w = float(xs_dot), float(zs_dot)
+    return np.array([c * u + s * w, -s * u + c * w]), float(rate), np.asarray(motion.center)
 
 
 def impulsive_velocity(scene: Scene, pos: np.ndarray, cells: np.ndarray,

@@ -81,7 +81,11 @@ CALIBRATABLE: dict[str, tuple[str, str, str]] = {
     "numerics.beta": ("sph", "Monaghan artificial viscosity beta, eq. (9)", ""),
     "numerics.sound_speed": ("sph", "artificial sound speed c0, eq. (16)", "m/s"),
     "modal.damping": ("modal", "damping ratio xi of every mode (modal models)", ""),
+    "motion.scale": ("any", "factor on the [motion] record (every model)", ""),
 }
+# Differentiable but not calibratable by log-parametrised descent (it may be 0 or negative):
+# available to sph_misfit / modal_misfit and Misfit.value_and_grad.
+GRADIENT_ONLY = {"motion.time_shift": ("any", "time shift of the [motion] record", "s")}
 # Truncated-adjoint segment (s): the derivative of a long SPH run is chaotic (module docstring).
 DEFAULT_SEGMENT = 1.0
 _SPH_FIELD = {"numerics.alpha": "alpha", "numerics.beta": "beta", "numerics.sound_speed": "c0"}
@@ -119,6 +123,10 @@ def scene_value(scene: Scene, name: str) -> float:
         return scene.numerics.beta
     if name == "numerics.sound_speed":
         return scene.sound_speed
+    if name in ("motion.scale", "motion.time_shift"):
+        if scene.motion is None:
+            raise CalibrationError(f"--param {name}: the scene has no [motion] record")
+        return scene.motion.scale if name == "motion.scale" else scene.motion.time_shift
     damping = scene.modal_settings.damping
     if isinstance(damping, tuple):
         if len(set(damping)) > 1:
@@ -196,12 +204,15 @@ def sph_series_fn(sim, names: tuple[str, ...], n_outputs: int, probe: int,
     def series(values, nbrs0):
         values = jnp.asarray(values, sim.system.dtype)
         params = dataclasses.replace(
-            start.params, **{_SPH_FIELD[n]: values[i] for i, n in enumerate(names)})
+            start.params, **{_SPH_FIELD[n]: values[i] for i, n in enumerate(names)
+                             if n in _SPH_FIELD})
         if "numerics.sound_speed" in names:
             # Hydrostatic start of the new equation of state, inverse of eq. (16).
             inputs = rebalanced(start, params)
         else:
             inputs = dataclasses.replace(start, params=params)
+        inputs = dataclasses.replace(inputs, motion=_record_motion(inputs.motion, names,
+                                                                   values))
         state0 = sim.init(inputs, nbrs0)
         _, nbrs, rows = sim.gradient_series(inputs, state0, nbrs0, n_outputs, measure,
                                             segment_outputs)
@@ -209,6 +220,20 @@ def sph_series_fn(sim, names: tuple[str, ...], n_outputs: int, probe: int,
         return elevation, dict(overflow=nbrs.did_buffer_overflow, health=rows)
 
     return series
+
+
+def _record_motion(motion, names, values):
+    """``motion`` with the record scale / time shift of ``values`` where ``names`` has them."""
+    from jaxslosh.motion import has_record, with_record
+
+    wanted = {n: values[i] for i, n in enumerate(names) if n.startswith("motion.")}
+    if not wanted:
+        return motion
+    if not has_record(motion):
+        raise CalibrationError(f"--param {', '.join(wanted)}: the scene's motion has no "
+                               "[motion] record")
+    return with_record(motion, scale=wanted.get("motion.scale"),
+                       time_shift=wanted.get("motion.time_shift"))
 
 
 def _stop_if_unhealthy(sim, info) -> None:
@@ -309,10 +334,13 @@ def _max_sound_speed(sim) -> float:
 
 @with_float64
 def modal_misfit(scene: Scene, record_time, record_elevation, window: tuple[float, float],
-                 probe: int | None = None) -> Misfit:
+                 probe: int | None = None, names: tuple[str, ...] = ("modal.damping",)
+                 ) -> Misfit:
     """The :class:`Misfit` of a modal scene (model "linear" or "second_order") in its damping
-    ratio xi, the same for every mode; gradient through diffrax."""
+    ratio xi (``modal.damping``, the same for every mode) and/or the [motion] record's
+    ``motion.scale`` / ``motion.time_shift``; gradient through diffrax."""
     from jaxslosh.modal import probe_elevation, solve_modal
+    from jaxslosh.motion import make_motion
 
     run = scene.run
     n_outputs = int(math.ceil(window[1] / run.output_interval - 1e-9))
@@ -323,9 +351,14 @@ def modal_misfit(scene: Scene, record_time, record_elevation, window: tuple[floa
     modes = scene.modal_settings.modes
     second = scene.model == "second_order"
 
+    names = tuple(names)
+    motion0 = make_motion(scene, dtype=jnp.float64)
+
     def loss(values):
-        xi = jnp.full((modes,), values[0], jnp.float64)
-        sol = solve_modal(scene, times, damping=xi, second_order=second)
+        xi = (jnp.full((modes,), values[names.index("modal.damping")], jnp.float64)
+              if "modal.damping" in names else None)
+        motion = _record_motion(motion0, names, values)
+        sol = solve_modal(scene, times, damping=xi, second_order=second, motion=motion)
         return misfit_of(times, probe_elevation(scene, sol)[:, probe], t_rec, eta_rec)
 
     grad_fn = jax.jit(jax.value_and_grad(loss))
@@ -337,7 +370,7 @@ def modal_misfit(scene: Scene, record_time, record_elevation, window: tuple[floa
 
     state = dict(value_and_grad=value_and_grad,
                  value=lambda v: float(value_fn(jnp.asarray(v, jnp.float64))))
-    return Misfit(names=("modal.damping",), scene=scene, record_time=t_rec,
+    return Misfit(names=names, scene=scene, record_time=t_rec,
                   record_elevation=eta_rec, window=window, times=times, _state=state)
 
 
@@ -358,7 +391,7 @@ def make_misfit(scene: Scene, record: str | Path | None, names, window=None,
 
 def _build_misfit(tier, scene, t_rec, eta_rec, names, window, capacity, segment) -> Misfit:
     if tier == "modal":
-        return modal_misfit(scene, t_rec, eta_rec, window)
+        return modal_misfit(scene, t_rec, eta_rec, window, names=names)
     return sph_misfit(scene, t_rec, eta_rec, names, window, capacity, segment=segment)
 
 
@@ -404,8 +437,8 @@ def _tier(scene: Scene, names: tuple[str, ...]) -> str:
                                "\"linear\" or \"second_order\" (e.g. --set model=sph)")
     tier = "modal" if model in ("linear", "second_order") else "sph"
     for n in names:
-        if CALIBRATABLE[n][0] != tier:
-            allowed = [k for k, v in CALIBRATABLE.items() if v[0] == tier]
+        if CALIBRATABLE[n][0] not in (tier, "any"):
+            allowed = [k for k, v in CALIBRATABLE.items() if v[0] in (tier, "any")]
             raise CalibrationError(f"--param {n}: not a parameter of model = {model!r}; "
                                    f"allowed: {', '.join(allowed)}")
     return tier

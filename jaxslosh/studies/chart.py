@@ -8,7 +8,8 @@ waits) against the RMS error and the correlation to the digitized record over 0-
 peer's front (PySPH 1.0b2's own example of this scene, measured on a 2-core machine with
 OpenMP) is drawn on the same axes.
 
-Panel (c): configs/small_amplitude.toml (A / l = 0.002, omega = 0.7 omega1), where linear
+Panel (c): configs/small_amplitude.toml (A / l = 0.002, omega = 0.7 omega1), or any scene given
+as ``reference`` (any motion: harmonic, heave, a record, an irregular sea), where linear
 theory is the reference: the RMS difference of the SPH probe series from linear theory,
 relative to the RMS of linear theory, against dx on log-log axes, with the observed order of
 convergence from a least-squares fit.
@@ -50,8 +51,10 @@ def _run_cached(scene: Scene, out: Path, progress: bool):
 
 
 def speed_accuracy(out: str | Path = "runs/chart", dx=(0.04, 0.03, 0.02, 0.015, 0.01),
-                   small_dx=(0.04, 0.03, 0.02, 0.015), progress: bool = True):
-    """Run (or reuse) every point, write the PNG and CSV; returns (png, csv, rows, order)."""
+                   small_dx=(0.04, 0.03, 0.02, 0.015), progress: bool = True,
+                   reference: str | Path | None = None):
+    """Run (or reuse) every point, write the PNG and CSV; returns (png, csv, rows, order).
+    ``reference`` is the scene file of panel (c) (default configs/small_amplitude.toml)."""
     out = Path(out)
     rows = []
     falt = load_scene(_config("faltinsen_T1.3.toml"))
@@ -67,13 +70,16 @@ def speed_accuracy(out: str | Path = "runs/chart", dx=(0.04, 0.03, 0.02, 0.015, 
                          particles=int(res.attrs.get("n_fluid", 0)),
                          wall_time_s=float(res.attrs["wall_time_s"]), rms_m=m["rms"],
                          correlation=m["correlation"], error_vs_linear=""))
-    small_lin = _run_cached(load_scene(_config("small_amplitude.toml"), {"model": "linear"}),
-                            out / "runs" / "small_linear", progress)
+    small_path = _config("small_amplitude.toml") if reference is None else Path(reference)
+    small = load_scene(small_path, {"sweep": None})
+    prefix = "small" if reference is None else small.name
+    small_lin = _run_cached(small.replace(model="linear"), out / "runs" / f"{prefix}_linear",
+                            progress)
     ref = small_lin.elevation[:, 0]
     errors = []
     for d in small_dx:
-        scene = load_scene(_config("small_amplitude.toml"), {"numerics.dx": d})
-        res = _run_cached(scene, out / "runs" / f"small_sph_dx{d:g}", progress)
+        scene = small.replace(model="sph", **{"numerics.dx": d})
+        res = _run_cached(scene, out / "runs" / f"{prefix}_sph_dx{d:g}", progress)
         err = float(np.sqrt(np.mean((res.elevation[:, 0] - ref) ** 2)) /
                     np.sqrt(np.mean(ref**2)))
         errors.append(err)
@@ -89,11 +95,13 @@ def speed_accuracy(out: str | Path = "runs/chart", dx=(0.04, 0.03, 0.02, 0.015, 
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    png = _draw(out / "speed_accuracy.png", rows, small_dx, errors, order)
+    title = ("(c) small amplitude (A/l = 0.002, 0.7 omega1)" if reference is None else
+             f"(c) {small.name}: SPH against linear theory")
+    png = _draw(out / "speed_accuracy.png", rows, small_dx, errors, order, title)
     return png, csv_path, rows, order
 
 
-def _draw(png: Path, rows, small_dx, errors, order) -> Path:
+def _draw(png: Path, rows, small_dx, errors, order, title: str) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -133,7 +141,7 @@ def _draw(png: Path, rows, small_dx, errors, order) -> Path:
         ax.loglog(small_dx, fit, "--", color="0.5", label=f"observed order {order:.2f}")
     ax.set_xlabel("dx (m)")
     ax.set_ylabel("relative RMS difference from linear")
-    ax.set_title("(c) small amplitude (A/l = 0.002, 0.7 omega1)")
+    ax.set_title(title, fontsize=9)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, which="both")
     fig.tight_layout()

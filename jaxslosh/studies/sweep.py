@@ -57,6 +57,7 @@ from jaxslosh.errors import JaxsloshError
 from jaxslosh.output.results import SweepWriter, load_results
 from jaxslosh.runtime import with_float64
 from jaxslosh.scene import Scene, SceneError, SweepCase, scene_to_dict, sweep_cases
+from jaxslosh.studies.statistics import ensemble_statistics, is_ensemble
 
 __all__ = ["SweepError", "sweep", "resume_sweep", "group_cases", "batch_layout", "plan_calls",
            "TRACED_KEYS"]
@@ -66,7 +67,13 @@ __all__ = ["SweepError", "sweep", "resume_sweep", "group_cases", "batch_layout",
 TRACED_KEYS = {
     "name": None,
     "surge": ("amplitude", "period", "frequency", "frequency_ratio", "phase_deg"),
+    "heave": ("amplitude", "period", "frequency", "frequency_ratio", "phase_deg"),
     "pitch": ("amplitude_deg", "period", "frequency", "frequency_ratio", "phase_deg"),
+    # the peak period is not traced: it sets the default ramp, which is static
+    "irregular_surge": ("significant_amplitude", "spectrum", "gamma", "seed", "band"),
+    "irregular_heave": ("significant_amplitude", "spectrum", "gamma", "seed", "band"),
+    "irregular_pitch": ("significant_amplitude_deg", "spectrum", "gamma", "seed", "band"),
+    "motion": ("scale", "time_shift", "cutoff"),
     "numerics": ("alpha", "beta", "mach", "sound_speed"),
 }
 
@@ -216,10 +223,14 @@ def sweep(scene: Scene, out: str | Path | None = None, progress: bool = True, pl
         raise
     if not lead:
         return None
+    if is_ensemble(scene):
+        ensemble_statistics(out)
     if plot:
-        from jaxslosh.output.plot import plot_sweep
+        from jaxslosh.output.plot import plot_exceedance, plot_sweep
 
         plot_sweep(out)
+        if is_ensemble(scene):
+            plot_exceedance(out)
     if failures:
         raise SweepError("; ".join(f"case {i} ({label}): {msg}" for i, label, msg in failures))
     return load_results(out)
