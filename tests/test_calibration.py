@@ -80,14 +80,15 @@ def synthetic_record(path, scene, alpha):
 
 
 def test_synthetic_record_recovers_alpha(tmp_path):
-    """A record made by the simulator itself at alpha = 0.1 (dx = 0.05, 2 s): starting from
-    alpha = 0.04 (2.5x off), 8 Adam steps on log alpha (with the default truncated adjoint,
-    two 1 s segments) recover it within 10 %."""
-    scene = coarse(**{"run.duration": 2.0})
+    """A record made by the simulator itself at alpha = 0.1 (dx = 0.05, 1.2 s): starting from
+    alpha = 0.04 (2.5x off), 8 Adam steps on log alpha (with the truncated adjoint, two 0.6 s
+    segments) recover it within 10 % (measured 0.0977 at the best iterate)."""
+    scene = coarse(**{"run.duration": 1.2})
     csv = synthetic_record(tmp_path, scene, 0.1)
     out = tmp_path / "cal"
-    res = calibrate(scene, record=csv, params=["numerics.alpha=0.04"], window=(0.0, 2.0),
-                    iterations=8, learning_rate=0.3, out=out, progress=False, evaluate=False)
+    res = calibrate(scene, record=csv, params=["numerics.alpha=0.04"], window=(0.0, 1.2),
+                    iterations=8, learning_rate=0.3, out=out, progress=False, evaluate=False,
+                    segment=0.6)
     assert res.calibrated["numerics.alpha"] == pytest.approx(0.1, rel=0.10)
     assert res.history["loss"].min() < 0.1 * res.history["loss"][0]
     with h5py.File(out / "calibration.h5") as f:

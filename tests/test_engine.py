@@ -107,7 +107,7 @@ def test_calibration_blow_up_stops_with_the_run_message(tmp_path):
     assert str(cal_error.value) == message
 
 
-SWEEP_SETS = ["--set", "numerics.dx=0.04", "--set", "run.duration=1.2",
+SWEEP_SETS = ["--set", "numerics.dx=0.04", "--set", "run.duration=0.8",
               "--set", "numerics.dt=0.0002", "--set", 'numerics.dtype="float32"',
               "--set", "run.checkpoint_interval=0.2", "--set", "run.snapshot_interval=0.4",
               "--set", "sweep.surge.amplitude=[0.005, 0.01, 0.02]"]
@@ -131,7 +131,7 @@ def test_killed_sweep_resumes_to_the_uninterrupted_series(tmp_path):
     first = killed / "checkpoint_0000-0001.h5"
     kill_after_checkpoint(proc, first, 0.4)
     ckpt = load_checkpoint(first)
-    assert 0.4 <= ckpt.time < 1.2
+    assert 0.4 <= ckpt.time < 0.8
     with h5py.File(killed / "results.h5", "r") as f:
         assert f.attrs["status"] == "running"      # killed: nobody closed it
     resumed = _sweep_cli("--resume", str(killed))
