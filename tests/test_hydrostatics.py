@@ -10,10 +10,12 @@ from helpers import make_scene
 from jaxslosh.scene import natural_frequency
 
 
-@pytest.fixture(scope="module")
-def still_water(tmp_path_factory):
-    # 0.8 m x 0.3 m of water at dx = 0.025 (384 particles), 2 s: about 4600 steps.
+@pytest.fixture(scope="module", params=["none", "fourtakas"])
+def still_water(tmp_path_factory, request):
+    # 0.8 m x 0.3 m of water at dx = 0.025 (384 particles), 2 s: about 4600 steps; without
+    # and with (hydrostatically consistent) density diffusion.
     scene = make_scene(sensors={"positions": [[0.4, 0.0]]},
+                       numerics={"density_diffusion": request.param},
                        run={"duration": 2.0, "output_interval": 0.05, "snapshot_interval": 1.0})
     out = tmp_path_factory.mktemp("still")
     return scene, jaxslosh.run(scene, out=out, progress=False, plot=False)

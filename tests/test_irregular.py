@@ -101,9 +101,15 @@ def test_an_ensemble_over_seeds_is_one_batch_with_one_time_step():
 
 
 def test_irregular_input_errors():
+    from jaxslosh.scene import scene_from_dict, scene_to_dict
+
+    data = scene_to_dict(load_scene(CONFIG, {"sweep": None}))
+    data["irregular_surge"]["peak_period"] = 1.5      # and peak_frequency_ratio = 0.8
     with pytest.raises(SceneError, match="irregular_surge.peak_period: give exactly one"):
-        load_scene(CONFIG, {"irregular_surge.peak_period": 1.5, "sweep": None}
-                   ).replace(**{"irregular_surge.peak_frequency_ratio": 0.8})
+        scene_from_dict(data)
+    # an override of one replaces the other, as for period | frequency | frequency_ratio
+    scene = load_scene(CONFIG, {"irregular_surge.peak_period": 1.5, "sweep": None})
+    assert scene.irregular_surge.peak_frequency_ratio is None
     with pytest.raises(SceneError, match=r"irregular_surge: \[surge\] and \[irregular_surge\]"):
         load_scene(CONFIG, {"surge.amplitude": 0.01, "surge.period": 1.3, "sweep": None})
     with pytest.raises(SceneError, match="irregular_surge.band"):

@@ -94,7 +94,8 @@ def case_inputs(scene: Scene, system: SPHSystem, keep_zero: bool = False) -> Cas
         raise ValueError(f"case_inputs: {scene.name} has {fluid.position.shape[0]} fluid "
                          f"particles, the program {system.n_fluid}: another layout")
     arr = lambda v: jnp.asarray(v, dtype)  # noqa: E731
-    params = dataclasses.replace(make_params(scene, dtype), balsara=system.params.balsara)
+    params = dataclasses.replace(make_params(scene, dtype), balsara=system.params.balsara,
+                                 density_diffusion=system.params.density_diffusion)
     return CaseInputs(params=params, motion=make_motion(scene, keep_zero=keep_zero,
                                                        dtype=dtype),
                       position=arr(fluid.position), velocity=arr(fluid.velocity),

@@ -1,5 +1,6 @@
-"""SPH rates: Tait equation of state (16), continuity (7), momentum (8) with Monaghan's
-artificial viscosity (9) and the optional Balsara switch.
+"""SPH rates: Tait equation of state (16), continuity (7) with optional delta-SPH density
+diffusion, momentum (8) with Monaghan's artificial viscosity (9) and the optional Balsara
+switch.
 
 The per-pair physics is written once, for rows i against their neighbour slots j (arrays of
 shape (rows, K)); a padded slot (mask False) contributes exactly zero to every sum and to every
@@ -23,10 +24,12 @@ from jaxslosh.sph.kernels import kernel_gradient_factor
 
 __all__ = ["SPHParams", "PairGeometry", "pair_geometry", "pressure_from_density",
            "density_from_pressure", "sound_speed_at", "velocity_gradients", "continuity_rate",
+           "density_diffusion_rate", "DENSITY_DIFFUSION",
            "momentum_rate", "momentum_coefficients", "pair_sum",
            "balsara_switch"]
 
 GAMMA = 7.0  # Tait exponent, eq. (16)
+DENSITY_DIFFUSION = ("none", "molteni", "fourtakas")
 
 
 @jax.tree_util.register_dataclass
@@ -35,8 +38,10 @@ class SPHParams:
     """Continuous parameters of the scheme (traced: differentiable and vmappable).
 
     h: smoothing length (m); rho0: reference density (kg/m^3); c0: sound speed (m/s);
-    alpha, beta: artificial-viscosity coefficients of eq. (9) (dimensionless).
-    ``balsara`` is static: it changes the traced program, not a value in it.
+    alpha, beta: artificial-viscosity coefficients of eq. (9) (dimensionless); delta: the
+    density-diffusion coefficient (dimensionless, :func:`density_diffusion_rate`).
+    ``balsara`` and ``density_diffusion`` ("none" | "molteni" | "fourtakas") are static: they
+    change the traced program, not a value in it.
     """
 
     h: jax.Array
@@ -44,7 +49,9 @@ class SPHParams:
     c0: jax.Array
     alpha: jax.Array
     beta: jax.Array
+    delta: jax.Array = 0.0
     balsara: bool = field(default=False, metadata=dict(static=True))
+    density_diffusion: str = field(default="none", metadata=dict(static=True))
 
     @property
     def tait_b(self):
@@ -119,6 +126,44 @@ def continuity_rate(pairs: PairGeometry, m_j):
     nothing whatever their mass, since their kernel gradient is zero.
     """
     return jnp.sum(m_j * pairs.grad_factor * pairs.v_dot_r, axis=1)
+
+
+def density_diffusion_rate(pairs: PairGeometry, rho_i, rho_j, volume_j, fluid_j, force_ij,
+                           params: SPHParams):
+    """delta-SPH density diffusion (R,) in kg/m^3/s, added to the continuity rate (7):
+
+        D_i = 2 delta h c0 sum_j (rho_j - rho_i - rho^H_ji) (r_ji . grad_i W_ij) / |r_ij|^2 V_j
+            = -2 delta h c0 sum_j (rho_j - rho_i - rho^H_ji) F_ij V_j
+
+    over the fluid neighbours j (``fluid_j`` (R, K); wall particles take no part), with
+    grad_i W_ij = F_ij r_ij (F_ij <= 0), V_j = m_j / rho_j (m^2) and r_ji = r_j - r_i.
+    "molteni" (Molteni & Colagrossi 2009): rho^H = 0. It smooths the density noise of
+    weakly-compressible SPH, but a hydrostatic column, whose density grows with depth, is
+    diffused towards uniform density near the free surface and the walls, where the kernel
+    support is truncated. "fourtakas" (Fourtakas, Dominguez, Vacondio & Rogers 2019) subtracts
+    the hydrostatic density difference of the pair under the body force, so that a hydrostatic
+    field diffuses nothing. Fourtakas et al. write it rho0 [(1 + rho0 g z_ji / B)^(1/gamma) - 1]
+    (the Tait inverse about p = 0); here the density step drho = dp / c^2 of the hydrostatic
+    pressure step dp = rho0 f . dr (the initial state's, jaxslosh.sph.particles) is taken at
+    the pair's mean state (midpoint rule):
+
+        rho^H_ji = rho0 f_ij . r_ji / c_m^2,   c_m^2 = c0^2 (rho_m / rho0)^(gamma - 1),
+        rho_m = (rho_i + rho_j) / 2                                          (eq. 16)
+
+    with f_ij (``force_ij``, (R, K, 2) or (R, 1, 2), m/s^2) the tank-frame body force at the
+    pair's midpoint. It agrees with theirs to first order in the compression, is exact to
+    second order in |r_ij| at any depth, and is antisymmetric in i, j, so that, with V_i D_i
+    antisymmetric, the total sum_i V_i D_i is zero: the term moves density between particles
+    and changes no mass.
+    """
+    diff = rho_j - rho_i[:, None]
+    if params.density_diffusion == "fourtakas":
+        rho_m = 0.5 * (rho_j + rho_i[:, None])
+        c2 = params.c0**2 * (rho_m / params.rho0) ** (GAMMA - 1.0)
+        f_dot_r = -jnp.sum(force_ij * pairs.dr, axis=-1)                       # f . r_ji
+        diff = diff - params.rho0 * f_dot_r / c2
+    weight = jnp.where(fluid_j, pairs.grad_factor * volume_j, 0.0)
+    return -2.0 * params.delta * params.h * params.c0 * jnp.sum(diff * weight, axis=1)
 
 
 def momentum_coefficients(pairs: PairGeometry, rho_i, p_i, switch_i, rho_j, p_j, m_j,

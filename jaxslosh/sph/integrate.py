@@ -54,6 +54,7 @@ from jaxslosh.sph.forces import (
     SPHParams,
     balsara_switch,
     continuity_rate,
+    density_diffusion_rate,
     density_from_pressure,
     momentum_coefficients,
     pair_geometry,
@@ -154,12 +155,35 @@ class SPHSystem:
         fluid_mass_j = jnp.concatenate([self.fluid_mass, jnp.zeros((nw,), self.dtype)])[j]
         return jnp.where(j >= nf, density[:, None] * self.wall_volume, fluid_mass_j)
 
-    def density_rate(self, params: SPHParams, position, velocity, density, idx, pairs=None):
-        """drho/dt (Nf,) of the fluid particles, eq. (7). ``pairs`` is the
-        (j, mask, PairGeometry) of :meth:`fluid_pairs` when the caller has it."""
+    def density_rate(self, params: SPHParams, position, velocity, density, idx, pairs=None,
+                     step=None, motion: Motion | None = None):
+        """drho/dt (Nf,) of the fluid particles, eq. (7), plus the density diffusion of
+        params.density_diffusion (:func:`~jaxslosh.sph.forces.density_diffusion_rate`; the
+        hydrostatic correction takes the body force at ``step`` of ``motion``). ``pairs`` is
+        the (j, mask, PairGeometry) of :meth:`fluid_pairs` when the caller has it."""
         j, mask, geometry = (self.fluid_pairs(params, position, velocity, idx) if pairs is None
                              else pairs)
-        return continuity_rate(geometry, self._continuity_masses(density, j))
+        rate = continuity_rate(geometry, self._continuity_masses(density, j))
+        if params.density_diffusion == "none":
+            return rate
+        nf, nw = self.n_fluid, self.n_wall
+        fluid_j = mask & (j < nf)
+        # (rho, m) of the fluid neighbours in one gather (wall slots are masked out)
+        thermo = jnp.stack([jnp.concatenate([density, jnp.ones((nw,), density.dtype)]),
+                            jnp.concatenate([self.fluid_mass, jnp.zeros((nw,), density.dtype)])],
+                           axis=1)[j]
+        rho_j = thermo[..., 0]
+        force = None
+        if params.density_diffusion == "fourtakas":
+            # The body force at each pair's midpoint (uniform without pitch: one per row).
+            motion = self.motion if motion is None else motion
+            t = self.time_of(jnp.zeros((), jnp.int32) if step is None else step)
+            if motion.pitch is None:
+                force = body_force(motion, t, position)[:, None, :]
+            else:
+                force = body_force(motion, t, position[:, None, :] - 0.5 * geometry.dr)
+        return rate + density_diffusion_rate(geometry, density, rho_j, thermo[..., 1] / rho_j,
+                                             fluid_j, force, params)
 
     def acceleration(self, params: SPHParams, position, velocity, density, step, idx,
                      motion: Motion | None = None, pairs=None, parts: bool = False):
@@ -239,7 +263,7 @@ class SPHSystem:
             nbrs = self.neighbors.allocate(self.all_positions(self.initial_position))
         step0 = jnp.zeros((), jnp.int32)
         drho = self.density_rate(params, self.initial_position, velocity,
-                                 self.initial_density, nbrs.idx)
+                                 self.initial_density, nbrs.idx, step=step0, motion=motion)
         acc = self.acceleration(params, self.initial_position, velocity,
                                 self.initial_density, step0, nbrs.idx, motion,
                                 parts=self.energy_budget)
@@ -265,7 +289,8 @@ class SPHSystem:
         dt = jnp.asarray(self.dt, self.dtype)
         step = state.step + 1
         pairs = self.fluid_pairs(params, position, v_half, nbrs.idx)     # shared by (7) and (8)
-        drho = self.density_rate(params, position, v_half, state.density, nbrs.idx, pairs)
+        drho = self.density_rate(params, position, v_half, state.density, nbrs.idx, pairs,
+                                 step, motion)
         density = state.density + dt * drho                              # drift (density)
         acc = self.acceleration(params, position, v_half, density, step, nbrs.idx, motion,
                                 pairs, parts=self.energy_budget)
@@ -294,7 +319,9 @@ def make_params(scene: Scene, dtype) -> SPHParams:
     a = lambda v: jnp.asarray(v, dtype)  # noqa: E731
     return SPHParams(h=a(scene.smoothing_length), rho0=a(scene.fluid.density),
                      c0=a(scene.sound_speed), alpha=a(scene.numerics.alpha),
-                     beta=a(scene.numerics.beta), balsara=scene.numerics.balsara)
+                     beta=a(scene.numerics.beta), delta=a(scene.numerics.delta),
+                     balsara=scene.numerics.balsara,
+                     density_diffusion=scene.numerics.density_diffusion)
 
 
 def make_system(scene: Scene, energy_budget: bool | None = None) -> SPHSystem:

@@ -80,6 +80,8 @@ CALIBRATABLE: dict[str, tuple[str, str, str]] = {
     "numerics.alpha": ("sph", "Monaghan artificial viscosity alpha, eq. (9)", ""),
     "numerics.beta": ("sph", "Monaghan artificial viscosity beta, eq. (9)", ""),
     "numerics.sound_speed": ("sph", "artificial sound speed c0, eq. (16)", "m/s"),
+    "numerics.delta": ("sph", "density-diffusion coefficient delta (with "
+                       "numerics.density_diffusion)", ""),
     "modal.damping": ("modal", "damping ratio xi of every mode (modal models)", ""),
     "motion.scale": ("any", "factor on the [motion] record (every model)", ""),
 }
@@ -88,7 +90,8 @@ CALIBRATABLE: dict[str, tuple[str, str, str]] = {
 GRADIENT_ONLY = {"motion.time_shift": ("any", "time shift of the [motion] record", "s")}
 # Truncated-adjoint segment (s): the derivative of a long SPH run is chaotic (module docstring).
 DEFAULT_SEGMENT = 1.0
-_SPH_FIELD = {"numerics.alpha": "alpha", "numerics.beta": "beta", "numerics.sound_speed": "c0"}
+_SPH_FIELD = {"numerics.alpha": "alpha", "numerics.beta": "beta", "numerics.sound_speed": "c0",
+              "numerics.delta": "delta"}
 
 
 class CalibrationError(SceneError):
@@ -123,6 +126,12 @@ def scene_value(scene: Scene, name: str) -> float:
         return scene.numerics.beta
     if name == "numerics.sound_speed":
         return scene.sound_speed
+    if name == "numerics.delta":
+        if scene.numerics.density_diffusion == "none":
+            raise CalibrationError("--param numerics.delta: the scene has no density "
+                                   'diffusion; set numerics.density_diffusion = "fourtakas" '
+                                   'or "molteni"')
+        return scene.numerics.delta
     if name in ("motion.scale", "motion.time_shift"):
         if scene.motion is None:
             raise CalibrationError(f"--param {name}: the scene has no [motion] record")
