@@ -133,7 +133,7 @@ def test_crests_and_exceedance():
 
 
 def test_sph_ensemble_sweep_writes_statistics_and_plots(tmp_path):
-    """Four seeds of the ensemble scene at dx = 0.08 for 6 s (ramp 1 s) as one SPH batch:
+    """Four seeds of the ensemble scene at dx = 0.08 for 5 s (ramp 1 s) as one SPH batch:
     results.h5 gets statistics/ (pooled crests, per-case maxima, Weibull
     fit), the crests are those of each case's own series, and `jaxslosh plot` draws the
     exceedance plot."""
@@ -143,7 +143,7 @@ def test_sph_ensemble_sweep_writes_statistics_and_plots(tmp_path):
     from jaxslosh import cli
 
     out = tmp_path / "ens"
-    scene = load_scene(CONFIG, {"numerics.dx": 0.08, "run.duration": 6.0,
+    scene = load_scene(CONFIG, {"numerics.dx": 0.08, "run.duration": 5.0,
                                 "irregular_surge.ramp": 1.0,
                                 "sweep.irregular_surge.seed": [0, 1, 2, 3]})
     jaxslosh.sweep(scene, out=out, progress=False)

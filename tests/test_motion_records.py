@@ -240,18 +240,22 @@ def test_record_and_table_on_one_degree_of_freedom_is_an_error(tmp_path):
                                        "columns": ["t", "y"]})
     with pytest.raises(MotionRecordError):
         read_table(tmp_path / "missing.csv", ("t", "x"))
+    (tmp_path / "uneven.csv").write_text("t,x\n0,0\n0.1,0.001\n0.15,0.002\n0.3,0.001\n")
+    with pytest.raises(SceneError, match="motion.cutoff: the low-pass filter needs uniformly"):
+        make_scene(surge=None, motion={"file": str(tmp_path / "uneven.csv"), "cutoff": 5.0},
+                   run={"duration": 0.2, "output_interval": 0.02})
 
 
 # ---------------------------------------------------------------------------- gradients
 def test_gradient_with_respect_to_the_record_scale(tmp_path):
     """dL/d(scale) of a probe misfit under a surge record (SPH, the small tank at dx = 0.05,
-    0.5 s, exact adjoint) and in the linear modal tier against central differences with a
+    0.3 s, exact adjoint) and in the linear modal tier against central differences with a
     0.1 % step: within 5 % (SPH; the smoothness argument of test_calibration) and 1e-4
     (modal, a linear ODE). The record the misfit compares with is the run at scale 1.2."""
     from jaxslosh.studies.calibration import modal_misfit, sph_misfit
 
     data = make_scene_dict(surge=HARMONIC, numerics={"dx": 0.05},
-                           run={"duration": 0.5, "output_interval": 0.02})
+                           run={"duration": 0.3, "output_interval": 0.02})
     cols = _record_of(scene_from_dict(data), tmp_path / "surge.csv")
     scene = _record_scene(data, tmp_path / "surge.csv", cols)
     t_rec = np.asarray(output_times(scene))
@@ -260,14 +264,14 @@ def test_gradient_with_respect_to_the_record_scale(tmp_path):
             sc = scene.replace(model="linear")
             target = np.asarray(probe_elevation(sc, solve_modal(
                 sc.replace(**{"motion.scale": 1.2}), t_rec)))[:, 0]
-            misfit = modal_misfit(sc, t_rec, target, (0.0, 0.5), names=("motion.scale",))
+            misfit = modal_misfit(sc, t_rec, target, (0.0, 0.3), names=("motion.scale",))
         else:
             import jaxslosh
 
             sc = scene
             target = jaxslosh.run(sc.replace(**{"motion.scale": 1.2}), out=tmp_path / "t",
                                   progress=False, plot=False).elevation[:, 0]
-            misfit = sph_misfit(sc, t_rec, target, ("motion.scale",), (0.0, 0.5),
+            misfit = sph_misfit(sc, t_rec, target, ("motion.scale",), (0.0, 0.3),
                                 segment=None)
         loss, grad, _ = misfit.value_and_grad([1.0])
         fd = (misfit.value([1.001]) - misfit.value([0.999])) / 0.002

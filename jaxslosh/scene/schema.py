@@ -839,6 +839,14 @@ def _check_motion_file(s: Scene) -> None:
                 raise _fail("motion.file", f"{record.source} moves {dof} (its "
                             f"{dof} column), and so does [{sec}]: give each degree of "
                             "freedom one source")
+    if m.cutoff > 0:
+        import numpy as np
+
+        step = np.diff(record.time)
+        if np.max(np.abs(step / np.mean(step) - 1.0)) > 0.01:
+            raise _fail("motion.cutoff", f"the low-pass filter needs uniformly sampled times "
+                        f"(within 1 %); {record.source} has steps of {step.min():g}-"
+                        f"{step.max():g} s: resample it, or set cutoff = 0")
     first, last = m.time_shift, m.time_shift + s.run.duration
     t0, t1 = float(record.time[0]), float(record.time[-1])
     tol = 1e-9 * max(1.0, abs(t1))
