@@ -234,7 +234,7 @@ def describe(scene: Scene) -> list[str]:
             amp = irr.significant_amplitude_deg if unit == "deg" else irr.significant_amplitude
             wp = scene.peak_frequency(irr)
             q = _irregular_of(scene, irr, True, None)
-            d_omega = (irr.band[1] - irr.band[0]) * wp / irr.components
+            d_omega = float(q.frequency[1] - q.frequency[0])   # the bin width
             lines.append(f"{name}: {irr.spectrum}, significant amplitude {amp:g} {unit}, T_p = "
                          f"{2 * math.pi / wp:.4g} s ({wp / scene.omega1:.3g} omega1), "
                          f"{irr.components} components, seed {irr.seed}, ramp {q.ramp:.3g} s; "

@@ -33,7 +33,7 @@ import numpy as np
 
 from jaxslosh.motion.harmonic import array_module
 
-__all__ = ["Tabulated", "spline_coefficients", "lowpass", "tabulated"]
+__all__ = ["Tabulated", "spline_coefficients", "is_uniform", "lowpass", "tabulated"]
 
 
 def spline_coefficients(t: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -49,14 +49,24 @@ def spline_coefficients(t: np.ndarray, q: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(spline.c[::-1].T)
 
 
+UNIFORM_TOLERANCE = 0.01   # largest relative deviation of a step from the mean step
+
+
+def is_uniform(t: np.ndarray) -> bool:
+    """Whether the sample times are uniform within :data:`UNIFORM_TOLERANCE` (what the
+    low-pass filter needs)."""
+    dt = np.diff(t)
+    return bool(np.max(np.abs(dt / np.mean(dt) - 1.0)) <= UNIFORM_TOLERANCE)
+
+
 def lowpass(t: np.ndarray, q: np.ndarray, cutoff: float) -> np.ndarray:
     """q low-passed at ``cutoff`` Hz by a zero-phase 4th-order Butterworth filter; the
-    samples must be uniform in time (within 1 %)."""
+    samples must be uniform in time (:func:`is_uniform`)."""
     from scipy.signal import butter, sosfiltfilt
 
-    dt = np.diff(t)
-    if np.max(np.abs(dt / np.mean(dt) - 1.0)) > 0.01:
+    if not is_uniform(t):
         raise ValueError("a cutoff needs uniformly sampled times (within 1 %)")
+    dt = np.diff(t)
     nyquist = 0.5 / np.mean(dt)
     if cutoff >= nyquist:
         return q

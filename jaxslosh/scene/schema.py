@@ -825,7 +825,9 @@ def _check_motion_file(s: Scene) -> None:
             base = c.split("_")[0]
             if c != base and c != "t" and base not in named:
                 raise _fail("motion.columns", f"{c!r} needs the column {base!r} as well")
-    from jaxslosh.motion import MotionRecordError, load_motion_record  # no cycle at load
+    # local imports: no cycle at module load
+    from jaxslosh.motion import MotionRecordError, load_motion_record, record_span
+    from jaxslosh.motion.tabulated import is_uniform
 
     try:
         record = load_motion_record(s)
@@ -839,15 +841,12 @@ def _check_motion_file(s: Scene) -> None:
                 raise _fail("motion.file", f"{record.source} moves {dof} (its "
                             f"{dof} column), and so does [{sec}]: give each degree of "
                             "freedom one source")
-    if m.cutoff > 0:
-        import numpy as np
-
-        step = np.diff(record.time)
-        if np.max(np.abs(step / np.mean(step) - 1.0)) > 0.01:
-            raise _fail("motion.cutoff", f"the low-pass filter needs uniformly sampled times "
-                        f"(within 1 %); {record.source} has steps of {step.min():g}-"
-                        f"{step.max():g} s: resample it, or set cutoff = 0")
-    first, last = m.time_shift, m.time_shift + s.run.duration
+    if m.cutoff > 0 and not is_uniform(record.time):
+        step = record.time[1:] - record.time[:-1]
+        raise _fail("motion.cutoff", f"the low-pass filter needs uniformly sampled times "
+                    f"(within 1 %); {record.source} has steps of {step.min():g}-"
+                    f"{step.max():g} s: resample it, or set cutoff = 0")
+    first, last = record_span(s)
     t0, t1 = float(record.time[0]), float(record.time[-1])
     tol = 1e-9 * max(1.0, abs(t1))
     if first < t0 - tol or last > t1 + tol:
