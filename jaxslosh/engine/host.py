@@ -208,12 +208,22 @@ def advance(batch: Batch, writer, *, mesh=None, width: int = 1,
     out = Outcome()
     t_start = wallclock.perf_counter()
     wall_before = 0.0
+
+    def allocate_at(positions, capacity=None, exact=False):
+        nb = allocate(positions, capacity, exact=exact)
+        while np.any(fetch(nb.did_buffer_overflow)):
+            nb = allocate(positions, grown_capacity(nb.max_occupancy))
+            out.reallocations += 1
+        return nb
+
+    if scene.numerics.settle > 0:
+        # numerics.settle: every case's particles relaxed at rest first (also on resume, so
+        # that the probes' still-water zero is the same).
+        settle_fn = jax.jit(jax.vmap(sim.settled))
+        inputs = place(settle_fn(inputs, allocate_at(all_positions(inputs, inputs.position))))
     if resume is None:
         start = all_positions(inputs, inputs.position)
-        nbrs = allocate(start, neighbor_capacity, exact=neighbor_capacity is not None)
-        while np.any(fetch(nbrs.did_buffer_overflow)):
-            nbrs = allocate(start, grown_capacity(nbrs.max_occupancy))
-            out.reallocations += 1
+        nbrs = allocate_at(start, neighbor_capacity, exact=neighbor_capacity is not None)
         states = init_fn(inputs, nbrs)
         first = fetch(rows_fn(inputs, states))
         rows = {k: np.asarray(v)[:, None] for k, v in first.items() if k in wanted}

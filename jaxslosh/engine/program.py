@@ -60,6 +60,7 @@ __all__ = ["CaseInputs", "case_inputs", "stack_inputs", "rebalanced", "Simulatio
            "make_simulation", "batch_chunk", "snapshot_every", "checkpoint_every",
            "MAX_CHUNK_SECONDS"]
 
+SETTLE_RATE = 2.5     # drag rate of the initial settling, in units of omega_1 (near-critical)
 MAX_CHUNK_SECONDS = 1.0   # simulated seconds per jitted chunk (progress and flush cadence)
 
 
@@ -71,7 +72,9 @@ class CaseInputs:
     params: the scheme's continuous parameters; motion: the tank motion (its static structure
     is shared by the cases of a batch); position, velocity (Nf, 2) m, m/s, density (Nf,)
     kg/m^3 and mass (Nf,) kg per m of breadth: the case's initial fluid particles, in
-    hydrostatic equilibrium of its own equation of state (eq. 16); wall_position (Nw, 2) m.
+    hydrostatic equilibrium of its own equation of state (eq. 16); wall_position (Nw, 2) m;
+    probe_zero (P,) m: what each probe reads in the still initial state, subtracted from its
+    readings (zero unless the particles were settled, :meth:`Simulation.settled`).
     """
 
     params: SPHParams
@@ -81,6 +84,7 @@ class CaseInputs:
     density: jax.Array
     mass: jax.Array
     wall_position: jax.Array
+    probe_zero: jax.Array | None = None   # (P,) m: the probes' still-water reading (settle)
 
 
 def case_inputs(scene: Scene, system: SPHSystem, keep_zero: bool = False) -> CaseInputs:
@@ -94,13 +98,16 @@ def case_inputs(scene: Scene, system: SPHSystem, keep_zero: bool = False) -> Cas
         raise ValueError(f"case_inputs: {scene.name} has {fluid.position.shape[0]} fluid "
                          f"particles, the program {system.n_fluid}: another layout")
     arr = lambda v: jnp.asarray(v, dtype)  # noqa: E731
-    params = dataclasses.replace(make_params(scene, dtype), balsara=system.params.balsara,
-                                 density_diffusion=system.params.density_diffusion)
+    static = system.params
+    params = dataclasses.replace(make_params(scene, dtype), balsara=static.balsara,
+                                 density_diffusion=static.density_diffusion,
+                                 laminar=static.laminar, boundary_layer=static.boundary_layer)
     return CaseInputs(params=params, motion=make_motion(scene, keep_zero=keep_zero,
                                                        dtype=dtype),
                       position=arr(fluid.position), velocity=arr(fluid.velocity),
                       density=arr(fluid.density), mass=arr(fluid.mass),
-                      wall_position=arr(system.wall_position))
+                      wall_position=arr(system.wall_position),
+                      probe_zero=jnp.zeros((len(scene.probes.x),), dtype))
 
 
 def stack_inputs(cases: list[CaseInputs]) -> CaseInputs:
@@ -158,6 +165,27 @@ class Simulation:
         """The initial state, with the rates at t = 0 for the first kick."""
         return self.bound(inputs).init(nbrs=nbrs)[0]
 
+    def settled(self, inputs: CaseInputs, nbrs) -> CaseInputs:
+        """The inputs with the initial particles relaxed at rest for ``numerics.settle``
+        seconds (:meth:`~jaxslosh.sph.integrate.SPHSystem.settle`, drag rate 2.5 omega_1)
+        and the probes zeroed on that still state (``probe_zero``, as one zeroes a wave probe
+        in still water before a test); the inputs unchanged when settle = 0. The settled
+        state is held constant in derivatives. A neighbour overflow during the settling
+        poisons the positions (NaN), so that the run stops at its first output instead of
+        starting from a wrong state. ``nbrs`` is a list of the unsettled positions."""
+        steps = int(round(self.scene.numerics.settle / self.system.dt))
+        if not steps:
+            return inputs
+        frozen = jax.lax.stop_gradient(inputs)
+        system = self.bound(frozen)
+        start = system.init(nbrs=nbrs, velocity=jnp.zeros_like(frozen.velocity))[0]
+        state, nbrs = system.settle(start, nbrs, steps, SETTLE_RATE * self.scene.omega1)
+        position = jnp.where(nbrs.did_buffer_overflow, jnp.nan, state.position)
+        relaxed = dataclasses.replace(inputs, position=position, density=state.density,
+                                      probe_zero=jnp.zeros_like(inputs.probe_zero))
+        zero = self.elevation(relaxed, dataclasses.replace(state, position=position))
+        return dataclasses.replace(relaxed, probe_zero=zero)
+
     def step(self, inputs: CaseInputs, state: SPHState, nbrs):
         """One step by the engine's rule (:meth:`jaxslosh.sph.integrate.SPHSystem.step`):
         (state, nbrs, rebuilt)."""
@@ -172,7 +200,8 @@ class Simulation:
 
     def elevation(self, inputs: CaseInputs, state: SPHState):
         """Probe elevations (P,) in m."""
-        return probe_elevation(self.probe_geometry, state.position, inputs.mass / state.density)
+        return probe_elevation(self.probe_geometry, state.position,
+                               inputs.mass / state.density) - inputs.probe_zero
 
     def health(self, inputs: CaseInputs, state: SPHState, rebuilds=0) -> dict:
         """The health scalars of a state (:data:`jaxslosh.output.results.HEALTH_SERIES`, and

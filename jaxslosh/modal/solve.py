@@ -63,6 +63,7 @@ import numpy as np
 from jaxslosh.motion import Motion, make_motion
 from jaxslosh.runtime import with_float64
 from jaxslosh.scene import Scene, SceneError
+from jaxslosh.sph.viscosity import boundary_layer_damping_ratio, boundary_layer_geometry
 
 __all__ = ["ModalBasis", "modal_basis", "ModalSolution", "solve_modal", "probe_elevation",
            "wall_elevation", "sensor_pressure", "closed_form_surge", "damping_ratios",
@@ -118,9 +119,18 @@ def output_times(scene: Scene) -> np.ndarray:
 
 
 def damping_ratios(scene: Scene) -> np.ndarray:
-    """xi_n (N,) from the scene's [modal] damping (one value for all modes, or a list)."""
+    """xi_n (N,) of the odd modes n = 1, 3, ...: the scene's [modal] damping (one value for all
+    modes, or a list), plus, with a [damping] table, each mode's boundary-layer ratio
+    sqrt(nu / (2 omega_n)) (G_n + 1/b) of PHYSICS_NOTES s.3 (jaxslosh.sph.viscosity)."""
     m = scene.modal_settings
-    return np.broadcast_to(np.asarray(m.damping, float), (m.modes,)).copy()
+    xi = np.broadcast_to(np.asarray(m.damping, float), (m.modes,)).copy()
+    if scene.damping is not None:
+        for i in range(m.modes):
+            omega, geometry = boundary_layer_geometry(2 * i + 1, scene.tank.length,
+                                                      scene.fluid.depth, scene.fluid.gravity)
+            xi[i] += float(boundary_layer_damping_ratio(scene.fluid.viscosity, omega, geometry,
+                                                        scene.damping.breadth))
+    return xi
 
 
 @jax.tree_util.register_dataclass

@@ -44,6 +44,7 @@ __all__ = [
     "Probes",
     "Sensors",
     "Initial",
+    "Damping",
     "Record",
     "Modal",
     "RunControl",
@@ -112,6 +113,9 @@ class Fluid:
                         lo=0, lo_open=True)
     gravity: float = _f("float", 9.81, doc="gravitational acceleration g", unit="m/s^2",
                         lo=0, lo_open=True)
+    viscosity: float = _f("float", 1.0e-6, doc="kinematic viscosity nu (water at 20 C): "
+                          "used by numerics.laminar_viscosity and by [damping]", unit="m^2/s",
+                          lo=0, hi=1.0)
 
 
 _START = ("sine", "rest")
@@ -283,6 +287,12 @@ class Numerics:
                      lo_open=True)
     wall_layers: int = _f("int", 0, doc="layers of wall particles (0 = enough to cover 3h)",
                           lo=0, hi=12)
+    settle: float = _f("float", 0.0, doc="relax the initial particles at rest for this long "
+                       "(drag 2.5 omega_1) before t = 0: removes the start-up waves of the "
+                       "lattice (0 = start from the lattice)", unit="s", lo=0, hi=20)
+    laminar_viscosity: bool = _f("bool", False, doc="laminar viscosity nu = fluid.viscosity "
+                                 "between fluid particles (Morris et al. 1997; walls "
+                                 "free-slip for it)")
 
 
 @dataclass(frozen=True)
@@ -313,6 +323,19 @@ class Initial:
                            "z = d + a cos(n pi x / l)", lo=1, hi=20)
     surface_amplitude: float = _f("float", 0.0, doc="amplitude a of the initial surface "
                                   "(free-decay runs)", unit="m")
+
+
+@dataclass(frozen=True)
+class Damping:
+    """Damping of the wall boundary layers a 2D model cannot resolve (PHYSICS_NOTES s.3):
+    SPH applies mode m's rate 2 xi_m omega_m as a drag on the tank-frame velocity; the modal
+    tier adds xi_n to each mode's damping ratio (jaxslosh.sph.viscosity)."""
+
+    breadth: float | None = _f("float", None, doc="tank breadth b between the front and back "
+                               "walls (omit: a 2D flow, bottom and end walls only)", unit="m",
+                               lo=0, lo_open=True)
+    mode: int = _f("int", 1, doc="SPH: the mode whose boundary-layer rate the drag takes",
+                   lo=1, hi=20)
 
 
 @dataclass(frozen=True)
@@ -430,6 +453,7 @@ class Scene:
     irregular_pitch: IrregularPitch | None = None
     motion: MotionFile | None = None
     initial: Initial | None = None
+    damping: Damping | None = None
     record: Record | None = None
     modal: Modal | None = None
     sweep: Sweep | None = None
@@ -528,6 +552,7 @@ _SECTIONS: dict[str, type] = {
     "probes": Probes,
     "sensors": Sensors,
     "initial": Initial,
+    "damping": Damping,
     "record": Record,
     "modal": Modal,
     "run": RunControl,

@@ -17,6 +17,10 @@ particle i the semi-discrete equations give exactly
     P_tank = sum_{i,w} F_iw . U_w = xd_s [R F_wall]_x + zd_s [R F_wall]_z + thetad M_wall
     P_pressure = sum_i m_i v_i . a_i^pressure,   D = -sum_i m_i v_i . a_i^viscous >= 0
 
+(with the physical dissipation of :mod:`jaxslosh.sph.viscosity`: the boundary-layer drag
+-gamma v is a wall force, in F_wall and the tank's work, with power gamma sum_i m_i |v_i|^2 in
+D; the laminar pair forces add their power -(1/2) sum_ij m_i C_ij |v_ij|^2 to D; being
+non-central they leave a small angular-momentum error in the residual under pitch),
 with F_wall = sum_i m_i a_i^wall the total wall force on the liquid (tank frame) and
 M_wall = sum_i m_i (r_i - c) x a_i^wall its moment about the rotation centre (central pair
 forces: the moment arm of the wall particle equals that of the fluid particle). The work of

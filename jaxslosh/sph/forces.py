@@ -39,9 +39,13 @@ class SPHParams:
 
     h: smoothing length (m); rho0: reference density (kg/m^3); c0: sound speed (m/s);
     alpha, beta: artificial-viscosity coefficients of eq. (9) (dimensionless); delta: the
-    density-diffusion coefficient (dimensionless, :func:`density_diffusion_rate`).
-    ``balsara`` and ``density_diffusion`` ("none" | "molteni" | "fourtakas") are static: they
-    change the traced program, not a value in it.
+    density-diffusion coefficient (dimensionless, :func:`density_diffusion_rate`); nu: the
+    kinematic viscosity (m^2/s) of the laminar term and of the boundary-layer damping, and
+    breadth: the tank breadth b (m) of the latter (:mod:`jaxslosh.sph.viscosity`).
+    ``balsara``, ``density_diffusion`` ("none" | "molteni" | "fourtakas"), ``laminar`` (the
+    laminar viscosity on) and ``boundary_layer`` (None, or the damped mode's (omega_m in rad/s,
+    G_m in 1/m, whether the front and back walls count)) are static: they change the traced
+    program, not a value in it.
     """
 
     h: jax.Array
@@ -50,8 +54,13 @@ class SPHParams:
     alpha: jax.Array
     beta: jax.Array
     delta: jax.Array = 0.0
+    nu: jax.Array = 0.0
+    breadth: jax.Array = 1.0
     balsara: bool = field(default=False, metadata=dict(static=True))
     density_diffusion: str = field(default="none", metadata=dict(static=True))
+    laminar: bool = field(default=False, metadata=dict(static=True))
+    boundary_layer: tuple[float, float, bool] | None = field(default=None,
+                                                             metadata=dict(static=True))
 
     @property
     def tait_b(self):

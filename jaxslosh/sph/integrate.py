@@ -39,6 +39,7 @@ the force number with their own acceleration).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import jax
@@ -65,6 +66,11 @@ from jaxslosh.sph.forces import (
 )
 from jaxslosh.sph.neighbors import NeighborSearch, make_neighbor_search
 from jaxslosh.sph.timestep import STABLE_CFL, default_time_step, time_step_limit
+from jaxslosh.sph.viscosity import (
+    boundary_layer_geometry,
+    boundary_layer_rate,
+    laminar_coefficients,
+)
 
 __all__ = ["SPHState", "SPHSystem", "make_system", "time_step_limit", "default_time_step",
            "STABLE_CFL"]
@@ -190,9 +196,11 @@ class SPHSystem:
         """dv/dt (Nf, 2) of the fluid particles: eq. (8) with (9), walls by eq. (17), plus the
         tank-frame body force (14)-(15). A wall particle's mass is rho_w V_w, so that its
         pressure term m_w p_w / rho_w^2 = V_w p_w / rho_w matches that of a fluid particle.
-        ``pairs`` as in :meth:`density_rate`. With ``parts`` (static) also the pair
-        accelerations split for the energy budget: (dv/dt, (pressure, viscous, wall)), each
-        (Nf, 2) m/s^2, wall = the wall pairs' pressure + viscous share."""
+        ``pairs`` as in :meth:`density_rate`. The laminar viscosity and the boundary-layer drag
+        (:mod:`jaxslosh.sph.viscosity`) are compiled in only when the scene asks for them.
+        With ``parts`` (static) also what the energy budget needs: (dv/dt, (pair_acc,
+        dissipation, laminar)): the pair accelerations (Nf, 2) of eqs. (8)-(9) plus the drag,
+        their dissipation and the laminar term's (W/m)."""
         motion = self.motion if motion is None else motion
         nf, nw = self.n_fluid, self.n_wall
         j, mask, geometry = (self.fluid_pairs(params, position, velocity, idx) if pairs is None
@@ -215,19 +223,46 @@ class SPHSystem:
             sw_f = sw_j = None
         pressure, viscous = momentum_coefficients(geometry, density, p_f, sw_f, rho_j, p_j, m_j,
                                                   sw_j, params)
+        body = body_force(motion, self.time_of(step), position, velocity)
+        extra = []
+        if params.laminar:
+            # Morris et al. (1997): sum_j C_ij v_ij over fluid neighbours (jaxslosh.sph.viscosity)
+            lam = laminar_coefficients(geometry, density, rho_j, m_j, mask & (j < nf), params)
+            extra = [lam * geometry.v_ij[..., 0], lam * geometry.v_ij[..., 1]]
+            if parts:   # its dissipation -(1/2) sum_ij m_i C_ij |v_ij|^2, row by row
+                extra.append(-0.5 * lam * jnp.sum(geometry.v_ij * geometry.v_ij, axis=-1))
+        # The boundary-layer drag -gamma v (jaxslosh.sph.viscosity): a force of the walls.
+        gamma = boundary_layer_rate(params)
+        drag = None if params.boundary_layer is None else -gamma * velocity
         if not parts:
-            return pair_sum(pressure + viscous, geometry) + body_force(
-                motion, self.time_of(step), position, velocity)
+            acc = pair_sum(pressure + viscous, geometry, *extra)
+            if params.laminar:
+                acc, more = acc
+                acc = acc + jnp.stack(more, axis=-1)
+            return acc + body + (0.0 if drag is None else drag)
         # Dissipation rate D = -sum_i m_i v_i . a_i^viscous (W/m). With m_i (m_j Pi_ij)
         # symmetric in i, j, each fluid pair enters twice with half its power
         # m_i m_j Pi_ij F_ij v_ij . r_ij; a wall pair (v_w = 0) once, with v_i . r_iw. Its row
         # sums come from the same reduction as eq. (8)'s (a separate sum cost +30 % per step).
         share = jnp.where(j >= nf, 1.0, 0.5)
-        pair_acc, (row_dissipation,) = pair_sum(
-            pressure + viscous, geometry, share * viscous * geometry.grad_factor * geometry.v_dot_r)
+        pair_acc, (row_dissipation, *more) = pair_sum(
+            pressure + viscous, geometry, share * viscous * geometry.grad_factor * geometry.v_dot_r,
+            *extra)
         dissipation = jnp.sum(self.fluid_mass * row_dissipation)
-        acc = pair_acc + body_force(motion, self.time_of(step), position, velocity)
-        return acc, (pair_acc, dissipation)
+        # The wall forces (pair forces of wall particles, and the drag) enter the tank's work
+        # through pair_acc; the laminar pair forces (fluid-fluid, no net force) only through
+        # the dissipation, which is the power they take from the liquid.
+        acc = pair_acc + body
+        if drag is not None:
+            pair_acc = pair_acc + drag
+            acc = acc + drag
+            dissipation = dissipation + gamma * jnp.sum(self.fluid_mass
+                                                        * jnp.sum(velocity * velocity, axis=-1))
+        laminar = 0.0
+        if params.laminar:
+            acc = acc + jnp.stack(more[:2], axis=-1)
+            laminar = jnp.sum(self.fluid_mass * more[2])
+        return acc, (pair_acc, dissipation, laminar)
 
     def _power(self, motion, step, position, velocity, parts):
         """The energy budget's powers (W/m) at a step, from the pair accelerations
@@ -237,7 +272,7 @@ class SPHSystem:
         moment: the wall force on the liquid is sum_i m_i a_i^pairs, its moment
         sum_i m_i (r_i - c) x a_i^pairs, in O(N) without a second pass over the pairs."""
         motion = self.motion if motion is None else motion
-        pair_acc, dissipation = parts
+        pair_acc, dissipation, laminar = parts
         m = self.fluid_mass[:, None]
         wall_force = jnp.sum(m * pair_acc, axis=0)                            # N/m
         arm = position - jnp.asarray(motion.center, position.dtype)
@@ -245,7 +280,7 @@ class SPHSystem:
         # sum_i m_i v_i . a_i^pairs = pressure power - dissipation
         pressure_power = jnp.sum(m * velocity * pair_acc) + dissipation
         return power_terms(motion, self.time_of(step), wall_force, moment, pressure_power,
-                           dissipation)
+                           dissipation + laminar)
 
     def time_of(self, step):
         """Time (s) of a step count, in the working dtype."""
@@ -301,6 +336,32 @@ class SPHSystem:
         energy = state.energy.advance(self._power(motion, step, position, velocity, parts), dt)
         return SPHState(position, velocity, density, acc, drho, step, energy)
 
+    def settle(self, state: SPHState, nbrs, steps: int, rate: float):
+        """The initial state relaxed to the scheme's own equilibrium: ``steps`` (static) steps
+        of the tank at rest (gravity only, the frame of t = 0) with the drag -``rate`` v
+        (1/s) applied after each, the step count held at 0. Returns (state, nbrs).
+
+        Why: the lattice with the hydrostatic pressure of :mod:`jaxslosh.sph.particles` is in
+        equilibrium for the continuum, not for eq. (8) with the kernel truncated at the free
+        surface (the top row is pulled down at ~0.1 g, the second pushed up) and at the
+        wet/dry wall particles beside it (the corner fluid is pushed off the wall): started
+        from the lattice, a tank at rest makes waves of ~0.03 dx (measured: still-water
+        probe 0.21 mm RMS at dx = 0.02), which are undamped and sit on every small-amplitude
+        result. Settled for 1 s at rate 2.5 omega_1 they are 0.06 mm
+        (benchmarks/convergence.py)."""
+        rest = Motion(surge=None, pitch=None, center=self.motion.center,
+                      gravity=self.motion.gravity)
+        keep = jnp.asarray(1.0 - rate * self.dt, self.dtype)
+
+        def body(carry, _):
+            s, nb = carry
+            s, nb, _ = self.step(s, nb, motion=rest)
+            return (dataclasses.replace(s, velocity=s.velocity * keep,
+                                        step=jnp.zeros_like(s.step)), nb), None
+
+        (state, nbrs), _ = jax.lax.scan(body, (state, nbrs), None, length=steps)
+        return state, nbrs
+
     def step(self, state: SPHState, nbrs, params: SPHParams | None = None,
              motion: Motion | None = None):
         """One kick-drift-kick step (module docstring); ``params`` and ``motion`` default to
@@ -317,11 +378,20 @@ class SPHSystem:
 def make_params(scene: Scene, dtype) -> SPHParams:
     """The scene's continuous scheme parameters as arrays of ``dtype``."""
     a = lambda v: jnp.asarray(v, dtype)  # noqa: E731
+    damping = scene.damping
     return SPHParams(h=a(scene.smoothing_length), rho0=a(scene.fluid.density),
                      c0=a(scene.sound_speed), alpha=a(scene.numerics.alpha),
                      beta=a(scene.numerics.beta), delta=a(scene.numerics.delta),
+                     nu=a(scene.fluid.viscosity),
+                     breadth=a(1.0 if damping is None or damping.breadth is None
+                               else damping.breadth),
                      balsara=scene.numerics.balsara,
-                     density_diffusion=scene.numerics.density_diffusion)
+                     density_diffusion=scene.numerics.density_diffusion,
+                     laminar=scene.numerics.laminar_viscosity,
+                     boundary_layer=None if damping is None else (
+                         *boundary_layer_geometry(damping.mode, scene.tank.length,
+                                                  scene.fluid.depth, scene.fluid.gravity),
+                         damping.breadth is not None))
 
 
 def make_system(scene: Scene, energy_budget: bool | None = None) -> SPHSystem:

@@ -10,6 +10,8 @@ particle speed is estimated by the long-wave speed sqrt(g d) and the acceleratio
 frame's. A run checks the flow it actually meets against the same edge at every output: the
 effective CFL number dt (c0 + max |v|) / h and the force number dt sqrt(max |a| / h) stop it
 above 0.5 (:mod:`jaxslosh.engine.health`), as does max |v| > 0.5 c0 (weak compressibility).
+With the laminar viscosity on, dt is also bounded by the viscous diffusion condition
+dt <= 0.125 h^2 / nu (Morris, Fox & Zhu 1997), counted in the same limits.
 """
 
 from __future__ import annotations
@@ -34,12 +36,21 @@ def _max_acceleration(scene: Scene) -> float:
     return max_frame_acceleration(motion, scene.run.duration, extent)
 
 
+def _viscous_limit(scene: Scene) -> float:
+    """0.125 h^2 / nu (s) with the laminar viscosity on, else inf."""
+    nu = scene.fluid.viscosity
+    if not scene.numerics.laminar_viscosity or nu <= 0:
+        return math.inf
+    return 0.125 * scene.smoothing_length**2 / nu
+
+
 def time_step_limit(scene: Scene) -> float:
-    """The largest stable fixed dt (s): CFL 0.5 h / (c0 + sqrt(g d)) and 0.5 sqrt(h / a_max)."""
+    """The largest stable fixed dt (s): CFL 0.5 h / (c0 + sqrt(g d)), 0.5 sqrt(h / a_max) and,
+    with the laminar viscosity, 0.125 h^2 / nu."""
     h, c0 = scene.smoothing_length, scene.sound_speed
     cfl = STABLE_CFL * h / (c0 + _reference_speed(scene))
     force = STABLE_CFL * math.sqrt(h / _max_acceleration(scene))
-    return min(cfl, force)
+    return min(cfl, force, _viscous_limit(scene))
 
 
 def default_time_step(scene: Scene) -> float:
@@ -50,6 +61,6 @@ def default_time_step(scene: Scene) -> float:
     else:
         h, c0, cfl = scene.smoothing_length, scene.sound_speed, scene.numerics.cfl
         dt = min(cfl * h / (c0 + _reference_speed(scene)),
-                 cfl * math.sqrt(h / _max_acceleration(scene)))
+                 cfl * math.sqrt(h / _max_acceleration(scene)), _viscous_limit(scene))
     n = math.ceil(scene.run.output_interval / dt - 1e-9)
     return scene.run.output_interval / n

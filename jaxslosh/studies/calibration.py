@@ -82,6 +82,9 @@ CALIBRATABLE: dict[str, tuple[str, str, str]] = {
     "numerics.sound_speed": ("sph", "artificial sound speed c0, eq. (16)", "m/s"),
     "numerics.delta": ("sph", "density-diffusion coefficient delta (with "
                        "numerics.density_diffusion)", ""),
+    "fluid.viscosity": ("sph", "kinematic viscosity nu of the laminar term and the [damping] "
+                        "boundary layers", "m^2/s"),
+    "damping.breadth": ("sph", "tank breadth b of the [damping] boundary layers", "m"),
     "modal.damping": ("modal", "damping ratio xi of every mode (modal models)", ""),
     "motion.scale": ("any", "factor on the [motion] record (every model)", ""),
 }
@@ -91,7 +94,7 @@ GRADIENT_ONLY = {"motion.time_shift": ("any", "time shift of the [motion] record
 # Truncated-adjoint segment (s): the derivative of a long SPH run is chaotic (module docstring).
 DEFAULT_SEGMENT = 1.0
 _SPH_FIELD = {"numerics.alpha": "alpha", "numerics.beta": "beta", "numerics.sound_speed": "c0",
-              "numerics.delta": "delta"}
+              "numerics.delta": "delta", "fluid.viscosity": "nu", "damping.breadth": "breadth"}
 
 
 class CalibrationError(SceneError):
@@ -132,6 +135,16 @@ def scene_value(scene: Scene, name: str) -> float:
                                    'diffusion; set numerics.density_diffusion = "fourtakas" '
                                    'or "molteni"')
         return scene.numerics.delta
+    if name == "fluid.viscosity":
+        if not scene.numerics.laminar_viscosity and scene.damping is None:
+            raise CalibrationError("--param fluid.viscosity: nothing in the scene uses it; set "
+                                   "numerics.laminar_viscosity = true or add a [damping] table")
+        return scene.fluid.viscosity
+    if name == "damping.breadth":
+        if scene.damping is None or scene.damping.breadth is None:
+            raise CalibrationError("--param damping.breadth: the scene has no [damping] "
+                                   "breadth; add [damping] breadth = <b in m>")
+        return scene.damping.breadth
     if name in ("motion.scale", "motion.time_shift"):
         if scene.motion is None:
             raise CalibrationError(f"--param {name}: the scene has no [motion] record")
@@ -222,6 +235,7 @@ def sph_series_fn(sim, names: tuple[str, ...], n_outputs: int, probe: int,
             inputs = dataclasses.replace(start, params=params)
         inputs = dataclasses.replace(inputs, motion=_record_motion(inputs.motion, names,
                                                                    values))
+        inputs = sim.settled(inputs, nbrs0)        # numerics.settle (a constant in the gradient)
         state0 = sim.init(inputs, nbrs0)
         _, nbrs, rows = sim.gradient_series(inputs, state0, nbrs0, n_outputs, measure,
                                             segment_outputs)

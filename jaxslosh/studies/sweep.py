@@ -65,6 +65,7 @@ __all__ = ["SweepError", "sweep", "resume_sweep", "group_cases", "batch_layout",
 # Scene keys whose values are traced arrays in the compiled step: cases differing only in
 # these (and in nothing that changes dt) share one program and one batch.
 TRACED_KEYS = {
+    "fluid": ("viscosity",),
     "name": None,
     "surge": ("amplitude", "period", "frequency", "frequency_ratio", "phase_deg"),
     "heave": ("amplitude", "period", "frequency", "frequency_ratio", "phase_deg"),

@@ -1,0 +1,169 @@
+"""Why SPH does (not) converge to linear theory at small amplitude: each candidate measured.
+
+The reference scene is configs/small_amplitude.toml (l = 1.73 m, d = 0.6 m, surge A / l =
+0.002 at 0.7 omega_1 from rest, probe 0.05 m from the left wall, 6 s), where inviscid linear
+modal theory is the answer. For each variant of the method and each dx this measures:
+
+- ``relative_rms``: RMS(SPH - linear) / RMS(linear) over the whole run, the chart's figure;
+- ``offset_mm``: the mean of SPH - linear (a level error of the probe);
+- ``lag_s``: the time shift of the SPH series that best fits linear theory (> 0: SPH late),
+  and ``relative_rms_after_lag``: what is left once it is removed;
+- ``still_rms_mm``: the RMS probe reading of the same tank at rest (A = 0) over 3 s: the
+  start-up waves of the initial particles, which sit on every small-amplitude result;
+- ``imbalance``: the lattice's initial vertical acceleration in the top two rows and the
+  horizontal one at the free-surface corner (dx = 0.02);
+- from a free decay of mode 1 (initial surface 10 mm cos(pi x / l), no motion, 10 s, fitted
+  a exp(-xi omega t) cos(omega t + phi) + c): ``omega_error`` (omega / omega_1 - 1) and ``xi``.
+
+Variants (``--variants``): "lattice" (today's default: start from the lattice, alpha =
+0.01), "settled" (numerics.settle = 1 s, alpha = 0.01), "settled_alpha0" (settle 1 s, no
+artificial viscosity). The observed order between successive dx is printed per variant.
+Writes one JSON line per row (``--json`` collects them; docs/convergence.json).
+
+    python benchmarks/convergence.py [--dx 0.04 0.03 0.02 0.015] [--variants ...]
+        [--json docs/convergence.json] [--out runs/convergence] [--no-decay] [--no-still]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import least_squares
+
+import jaxslosh
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _report import report  # noqa: E402
+
+CONFIG = Path(__file__).parents[1] / "configs" / "small_amplitude.toml"
+VARIANTS = {
+    "lattice": {"numerics.settle": 0.0},
+    "settled": {"numerics.settle": 1.0},
+    "settled_alpha0": {"numerics.settle": 1.0, "numerics.alpha": 0.0},
+}
+
+
+def _run(scene, out: Path):
+    return jaxslosh.run(scene, out=out, progress=False, plot=False)
+
+
+def forced(dx: float, variant: str, out: Path) -> dict:
+    scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": dx, "run.output_interval": 0.01,
+                                         **VARIANTS[variant]})
+    t0 = time.perf_counter()
+    sph = _run(scene, out / f"{variant}_{dx}")
+    wall = time.perf_counter() - t0
+    lin = _run(scene.replace(model="linear"), out / f"linear_{dx}")
+    t, e, ref = sph.probe_time, sph.elevation[:, 0], lin.elevation[:, 0]
+    norm = math.sqrt(np.mean(ref**2))
+    lags = np.linspace(-0.05, 0.05, 201)
+    shifted = [np.sqrt(np.mean((np.interp(t + lag, t, e) - ref) ** 2)) for lag in lags]
+    best = int(np.argmin(shifted))
+    return dict(case="forced", variant=variant, dx=dx,
+                relative_rms=float(math.sqrt(np.mean((e - ref) ** 2)) / norm),
+                offset_mm=float(np.mean(e - ref) * 1e3), lag_s=float(lags[best]),
+                relative_rms_after_lag=float(shifted[best] / norm), wall_s=round(wall, 1))
+
+
+def still(dx: float, variant: str, out: Path) -> dict:
+    scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": dx, "run.output_interval": 0.01,
+                                         "run.duration": 3.0, "surge.amplitude": 1e-12,
+                                         **VARIANTS[variant]})
+    e = _run(scene, out / f"still_{variant}_{dx}").elevation[:, 0]
+    return dict(case="still", variant=variant, dx=dx,
+                still_rms_mm=float(np.sqrt(np.mean(e**2)) * 1e3),
+                still_max_mm=float(np.max(np.abs(e)) * 1e3))
+
+
+def decay(dx: float, variant: str, out: Path) -> dict:
+    scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": dx, "run.output_interval": 0.01,
+                                         "run.duration": 10.0, "initial.surface_mode": 1,
+                                         "initial.surface_amplitude": 0.01,
+                                         **VARIANTS[variant]}).replace(surge=None)
+    res = _run(scene, out / f"decay_{variant}_{dx}")
+    t, e = res.probe_time, res.elevation[:, 0]
+
+    def model(p):
+        return p[0] * np.exp(-p[2] * p[1] * t) * np.cos(p[1] * t + p[3]) + p[4]
+
+    fit = least_squares(lambda p: model(p) - e, [0.01, scene.omega1, 0.0, 0.0, 0.0])
+    return dict(case="decay", variant=variant, dx=dx,
+                omega_error=float(fit.x[1] / scene.omega1 - 1), xi=float(fit.x[2]),
+                fit_rms_mm=float(np.std(fit.fun) * 1e3))
+
+
+def imbalance(dx: float) -> dict:
+    """The initial acceleration of the lattice at rest (m/s^2): the mean vertical one of the
+    top two rows away from the walls and the largest horizontal one at the free-surface
+    corner (zero for a discretisation in equilibrium)."""
+    from jaxslosh.sph.integrate import make_system
+
+    scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": dx, "surge.amplitude": 1e-12})
+    state, _ = make_system(scene).init()
+    a, x = np.asarray(state.acceleration), np.asarray(state.position)
+    d, l, sz = scene.fluid.depth, scene.tank.length, _vertical_spacing(scene)
+    mid = (x[:, 0] > 0.2 * l) & (x[:, 0] < 0.8 * l)
+    top = x[:, 1] > d - sz
+    second = (x[:, 1] > d - 2 * sz) & ~top
+    return dict(case="imbalance", dx=dx, top_row_az=float(a[mid & top, 1].mean()),
+                second_row_az=float(a[mid & second, 1].mean()),
+                corner_ax=float(np.abs(a[top & (x[:, 0] < 0.1 * l), 0]).max()))
+
+
+def _vertical_spacing(scene) -> float:
+    """The lattice spacing across the depth (m)."""
+    from jaxslosh.sph.boundaries import lattice_spacing
+
+    return lattice_spacing(scene.tank.length, scene.fluid.depth, scene.numerics.dx)[1]
+
+
+def orders(rows: list[dict]) -> list[dict]:
+    """Observed order log(e1 / e2) / log(dx1 / dx2) of relative_rms between successive dx."""
+    out = []
+    for v in {r["variant"] for r in rows if r["case"] == "forced"}:
+        f = sorted((r for r in rows if r["case"] == "forced" and r["variant"] == v),
+                   key=lambda r: -r["dx"])
+        for a, b in zip(f, f[1:], strict=False):
+            out.append(dict(case="order", variant=v, dx=[a["dx"], b["dx"]],
+                            order=math.log(a["relative_rms"] / b["relative_rms"])
+                            / math.log(a["dx"] / b["dx"])))
+    return out
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dx", type=float, nargs="+", default=[0.04, 0.03, 0.02, 0.015])
+    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    ap.add_argument("--decay-dx", type=float, nargs="+", default=[0.04, 0.02])
+    ap.add_argument("--no-decay", action="store_true")
+    ap.add_argument("--no-still", action="store_true")
+    ap.add_argument("--json")
+    ap.add_argument("--out")
+    args = ap.parse_args(argv)
+    out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="convergence-"))
+
+    def rows():
+        yield imbalance(0.02)
+        done = []
+        for v in args.variants:
+            for dx in args.dx:
+                done.append(forced(dx, v, out))
+                yield done[-1]
+            if not args.no_still:
+                yield still(0.02, v, out)
+            if not args.no_decay:
+                for dx in args.decay_dx:
+                    yield decay(dx, v, out)
+        yield from orders(done)
+
+    report(rows(), args.json)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,51 @@
+"""numerics.settle: the initial particles relaxed at rest before t = 0
+(jaxslosh.sph.integrate.SPHSystem.settle, jaxslosh.engine.program.Simulation.settled)."""
+
+import dataclasses
+
+import jax
+import numpy as np
+
+import jaxslosh
+from helpers import make_scene
+from jaxslosh.engine.program import case_inputs
+from jaxslosh.studies.run import make_simulation
+
+
+def _still(settle: float):
+    # the small test tank (0.8 m x 0.3 m deep, dx = 0.025: 384 particles) at rest, 1.2 s
+    return make_scene(numerics={"dx": 0.025, "dtype": "float32", "settle": settle},
+                      probes={"x": [0.03, 0.4]}, run={"duration": 1.2, "output_interval": 0.01})
+
+
+def test_settling_removes_the_start_up_waves_of_the_lattice(tmp_path):
+    """Started from the lattice the tank at rest makes waves (the kernel truncated at the free
+    surface and beside the dry wall particles: measured 0.65 / 0.74 mm RMS at the wall and the
+    centre probes over 1.2 s, ~0.03 dx); settled for 0.5 s they are 0.053 / 0.025 mm. The probes are
+    zeroed on the settled still state, so they read exactly 0 at t = 0."""
+    rms = {}
+    for settle in (0.0, 0.5):
+        res = jaxslosh.run(_still(settle), out=tmp_path / str(settle), progress=False,
+                           plot=False)
+        assert res.status == "completed"
+        rms[settle] = np.sqrt(np.mean(res.elevation**2, axis=0))
+        if settle:
+            np.testing.assert_array_equal(res.elevation[0], 0.0)
+    assert np.all(rms[0.0] > 0.3e-3)
+    assert np.all(rms[0.5] < 0.15e-3)
+    assert np.all(rms[0.5] < 0.25 * rms[0.0])
+
+
+def test_settled_inputs_keep_the_mass_and_stay_near_the_lattice():
+    scene = _still(0.5)
+    sim = make_simulation(scene)
+    inputs = case_inputs(scene, sim.system)
+    nbrs = sim.system.neighbors.allocate(sim.system.all_positions(inputs.position))
+    settled = jax.jit(sim.settled)(inputs, nbrs)
+    np.testing.assert_array_equal(settled.mass, inputs.mass)       # no mass moves
+    np.testing.assert_array_equal(settled.velocity, inputs.velocity)
+    moved = np.abs(np.asarray(settled.position) - np.asarray(inputs.position)).max()
+    assert 1e-5 < moved < 0.2 * 0.025                                 # relaxed, not rearranged
+    # and settle = 0 is the identity
+    plain = dataclasses.replace(sim, scene=scene.replace(**{"numerics.settle": 0.0}))
+    assert plain.settled(inputs, nbrs) is inputs

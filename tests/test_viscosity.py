@@ -1,0 +1,110 @@
+"""Physical dissipation (jaxslosh.sph.viscosity): the laminar viscosity against an analytic
+viscous decay, the boundary-layer damping against the formula it implements, the modal tier's
+damping ratios from the same formula, and the energy budget with both terms on."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.optimize import least_squares
+
+import jaxslosh
+from jaxslosh.modal.solve import damping_ratios
+from jaxslosh.sph.integrate import make_system
+from jaxslosh.sph.viscosity import boundary_layer_damping_ratio, boundary_layer_geometry
+
+
+def _vortex_decay_rate(nu: float, laminar: bool) -> tuple[float, float]:
+    """(measured, analytic) decay rate (1/s) of the kinetic energy of a free-slip cell vortex.
+
+    psi = (A L / pi) sin(pi x / L) sin(pi z / D) in an open tank L = D = 0.2 m: u = psi_z,
+    w = -psi_x. It has no normal flow at the walls and the bottom, no shear stress there nor at
+    the flat free surface (u_z = 0 at z = 0, D), and is an eigenmode of the Stokes operator:
+    KE ~ exp(-2 nu k^2 t), k^2 = pi^2 (1/L^2 + 1/D^2). Its pressure rho A^2 / 4 ~ 0.03 Pa
+    barely moves the surface. The laminar term leaves the walls free-slip, as this flow needs.
+    dx = 0.01 (400 particles), 0.2 s, no artificial viscosity.
+    """
+    length = depth = 0.2
+    scene = jaxslosh.scene_from_dict(dict(
+        name="vortex", model="sph", tank=dict(length=length, height=0.3),
+        fluid=dict(depth=depth, viscosity=nu),
+        numerics=dict(dx=0.01, alpha=0.0, laminar_viscosity=laminar),
+        run=dict(duration=0.2, output_interval=0.01)))
+    system = make_system(scene)
+    x = np.asarray(system.initial_position)
+    a, kx, kz = 0.05, math.pi / length, math.pi / depth
+    u = a * (kz / kx) * np.sin(kx * x[:, 0]) * np.cos(kz * x[:, 1])      # psi = (a / kx) ...
+    w = -a * np.cos(kx * x[:, 0]) * np.sin(kz * x[:, 1])
+    state, nbrs = system.init(velocity=jnp.asarray(np.stack([u, w], -1), system.dtype))
+
+    def body(carry, _):
+        s, nb = carry
+        s, nb, _ = system.step(s, nb)
+        return (s, nb), 0.5 * jnp.sum(system.fluid_mass * jnp.sum(s.velocity**2, axis=-1))
+
+    n = int(round(scene.run.duration / system.dt))
+    _, kinetic = jax.jit(lambda s, nb: jax.lax.scan(body, (s, nb), None, length=n))(state, nbrs)
+    t = (np.arange(n) + 1) * system.dt
+    late = t > 0.05                    # after the first acoustic adjustment
+    rate = -np.polyfit(t[late], np.log(np.asarray(kinetic)[late]), 1)[0]
+    return float(rate), 2 * nu * (kx**2 + kz**2)
+
+
+def test_laminar_viscosity_decays_a_vortex_at_the_analytic_rate():
+    # Measured 1.016 of 2 nu k^2 at nu = 2e-3 m^2/s (0.93 at nu = 5e-3, the same at dx =
+    # 0.005: the free-slip walls are the kernel's truncation, first order in the wall layer).
+    rate, theory = _vortex_decay_rate(2e-3, laminar=True)
+    assert abs(rate / theory - 1) < 0.10
+    # Without the term the scheme alone (alpha = 0) keeps the vortex: measured 3 % of the rate.
+    inviscid, _ = _vortex_decay_rate(2e-3, laminar=False)
+    assert inviscid < 0.1 * theory
+
+
+def test_boundary_layer_damping_of_mode_1_matches_the_formula(tmp_path):
+    """Free decay of mode 1 (l = 0.5 m, d = 0.25 m, a = 5 mm, dx = 0.0125) with [damping]
+    breadth b = 0.05 m, nu = 1e-4 and nu = 0 as one two-case batch: the difference of the
+    fitted amplitude decay rates is xi_1 omega_1 of PHYSICS_NOTES s.3 (0.427 1/s; measured
+    1.005 of it over 3 s; 2 s here). The energy budget stays closed with the drag (its
+    integration error is round-off against the dissipation)."""
+    length, depth, breadth, nu = 0.5, 0.25, 0.05, 1e-4
+    scene = jaxslosh.scene_from_dict(dict(
+        name="bl", model="sph", tank=dict(length=length, height=0.5),
+        fluid=dict(depth=depth, viscosity=nu), numerics=dict(dx=0.0125),
+        initial=dict(surface_mode=1, surface_amplitude=0.005), damping=dict(breadth=breadth),
+        probes=dict(x=[0.02]),
+        run=dict(duration=2.0, output_interval=0.01, energy_budget=True),
+        sweep={"fluid.viscosity": [0.0, nu]}))
+    res = jaxslosh.sweep(scene, out=tmp_path, progress=False, plot=False)
+    t = res.time
+
+    def model(p):
+        return p[0] * np.exp(-p[2] * t) * np.cos(p[1] * t + p[3]) + p[4]
+
+    rates = [least_squares(lambda p, c=c: model(p) - res.elevation[c, :, 0],
+                           [0.005, 7.5, 0.0, 0.0, 0.0]).x[2] for c in range(2)]
+    omega, geometry = boundary_layer_geometry(1, length, depth, 9.81)
+    expected = boundary_layer_damping_ratio(nu, omega, geometry, breadth) * omega
+    assert abs((rates[1] - rates[0]) / expected - 1) < 0.10
+    energy = res.energy
+    assert energy["dissipation"][1, -1] > 1.5 * energy["dissipation"][0, -1]
+    assert abs(energy["integration_error"][1, -1]) < 0.01 * energy["dissipation"][1, -1]
+
+
+def test_modal_damping_ratios_from_the_boundary_layers():
+    # PHYSICS_NOTES s.3: water in the paper's tank (l = 1.73, d = 0.6) in 2D, xi_1 ~ 2.6e-4.
+    base = jaxslosh.load_scene("configs/small_amplitude.toml", {"model": "linear"})
+    plain = damping_ratios(base)
+    scene = base.replace(**{"damping.mode": 1})
+    xi = damping_ratios(scene) - plain
+    assert xi[0] == pytest.approx(2.57e-4, rel=0.01)
+    # mode n: sqrt(nu / (2 omega_n)) (G_n + 1/b), computed independently here
+    for i, n in enumerate((1, 3, 5)):
+        k = n * math.pi / 1.73
+        omega = math.sqrt(9.81 * k * math.tanh(k * 0.6))
+        s = math.sinh(2 * k * 0.6)
+        g = k / s + (1 - 2 * k * 0.6 / s) / 1.73
+        assert xi[i] == pytest.approx(math.sqrt(1e-6 / (2 * omega)) * g, rel=1e-9)
+    side = damping_ratios(base.replace(**{"damping.breadth": 0.5})) - plain
+    assert side[0] == pytest.approx(xi[0] + math.sqrt(1e-6 / (2 * 3.7674)) / 0.5, rel=1e-3)
