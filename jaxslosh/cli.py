@@ -23,6 +23,8 @@
         and plot_exceedance(DIR) where it has ensemble statistics)
     jaxslosh stats DIR [--t-start S]
         jaxslosh.studies.statistics.ensemble_statistics(DIR, t_start=S)   (writes statistics/)
+    jaxslosh impacts DIR --threshold PA [--separation S] [--sensor K]
+        jaxslosh.studies.impacts.run_impacts(DIR, threshold=PA, separation=S, sensor=K)
     jaxslosh docs [--out FILE] [--check]
         jaxslosh.scene.write_reference(FILE)          (the scene-key reference page)
     jaxslosh chart speed-accuracy [--out DIR] [--dx ...] [--small-dx ...] [--reference CONFIG]
@@ -123,6 +125,14 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("run_dir")
     st.add_argument("--t-start", type=float, default=None, help="start of the statistics "
                     "(s; default: the end of the motions' ramps)")
+    im = sub.add_parser("impacts", help="impact metrics of a run's wall-pressure sensor "
+                        "(arrival, peak, time above half the peak, impulse, plateau)")
+    im.add_argument("run_dir")
+    im.add_argument("--threshold", type=float, required=True,
+                    help="pressure (Pa) above which a local maximum is an impact")
+    im.add_argument("--separation", type=float, default=0.5,
+                    help="least time (s) between two impacts (default 0.5)")
+    im.add_argument("--sensor", type=int, default=0, help="sensor index (default 0)")
     ca = sub.add_parser("calibrate", help="fit continuous parameters to a probe record by "
                         "gradient descent through the run; writes DIR/calibration.h5")
     ca.add_argument("config", help="scene TOML file")
@@ -239,6 +249,8 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         if args.command == "stats":
             return _stats(args)
+        if args.command == "impacts":
+            return _impacts(args)
         if args.command == "plot":
             from jaxslosh.output.plot import plot_results, plot_sweep
             from jaxslosh.output.results import SweepResults, load_results
@@ -281,6 +293,27 @@ def _stats(args) -> int:
         print(f"sensor {j}: peak {np.nanmax(s.sensor_peak[:, j]):.1f} Pa (largest of "
               f"{int(np.sum(np.isfinite(s.sensor_peak[:, j])))} cases)")
     print(f"wrote statistics/ into {args.run_dir}/results.h5 and {plot_exceedance(args.run_dir)}")
+    return 0
+
+
+def _impacts(args) -> int:
+    from jaxslosh.studies.impacts import run_impacts
+
+    try:
+        impacts, swing = run_impacts(args.run_dir, args.threshold, args.separation,
+                                     args.sensor)
+    except ValueError as exc:
+        return _fail(str(exc), 2)
+    if not impacts:
+        print(f"sensor {args.sensor}: no impact above {args.threshold:g} Pa; largest pressure "
+              f"{swing:.1f} Pa")
+        return 0
+    print(f"sensor {args.sensor}: {len(impacts)} impacts above {args.threshold:g} Pa; "
+          f"pre-impact swing {swing:.1f} Pa")
+    print("  arrival (s)   peak (Pa)  above half (ms)  impulse (Pa s)  plateau (Pa)")
+    for imp in impacts:
+        print(f"  {imp.arrival:11.4f} {imp.peak:11.1f} {1e3 * imp.duration_above_half:16.1f} "
+              f"{imp.impulse:15.3f} {imp.plateau:13.1f}")
     return 0
 
 

@@ -54,7 +54,7 @@ from jaxslosh.sph.forces import (
 )
 from jaxslosh.sph.integrate import SPHState, SPHSystem, make_params, make_system
 from jaxslosh.sph.particles import initial_fluid
-from jaxslosh.sph.probes import make_probes, probe_elevation, sensor_readings
+from jaxslosh.sph.probes import face_nodes, make_probes, probe_elevation, sensor_readings
 
 __all__ = ["CaseInputs", "case_inputs", "stack_inputs", "rebalanced", "Simulation",
            "make_simulation", "batch_chunk", "snapshot_every", "checkpoint_every",
@@ -143,6 +143,7 @@ class Simulation:
     sensor_points: jax.Array
     outputs_per_chunk: int
     n_outputs: int
+    sensor_face: tuple = ()   # (nodes (S n, 2), weights (n,)) of sensors.face, () for points
 
     @property
     def track_peaks(self) -> bool:
@@ -195,8 +196,13 @@ class Simulation:
         """Pressure (S,) in Pa at the sensors, eq. (17), from all fluid particles."""
         sys = self.bound(inputs)
         p = pressure_from_density(state.density, inputs.params)
-        return sensor_readings(self.sensor_points, inputs.motion, sys.time_of(state.step),
-                               state.position, state.density, p, inputs.params.h)
+        points = self.sensor_face[0] if self.sensor_face else self.sensor_points
+        read = sensor_readings(points, inputs.motion, sys.time_of(state.step), state.position,
+                               state.density, p, inputs.params.h)
+        if not self.sensor_face:
+            return read
+        weights = self.sensor_face[1]               # the face average (sensors.face)
+        return read.reshape(-1, weights.shape[0]) @ weights
 
     def elevation(self, inputs: CaseInputs, state: SPHState):
         """Probe elevations (P,) in m."""
@@ -242,8 +248,9 @@ class Simulation:
 
     def rows(self, inputs: CaseInputs, state: SPHState, rebuilds=0, peak=None) -> dict:
         """One output row: results.h5 dataset name -> value (see :mod:`jaxslosh.output.results`).
-        ``peak`` is (peak pressure (S,), its step (S,)) over the interval (default: now); the
-        host turns "sensors/peak_step" into "sensors/peak_time" (s, exact in float64)."""
+        ``peak`` is (peak pressure (S,), its step (S,), mean pressure (S,)) over the steps of
+        the interval (default: now); the host turns "sensors/peak_step" into
+        "sensors/peak_time" (s, exact in float64)."""
         pressure = self.sensor_pressure(inputs, state)
         health = self.health(inputs, state, rebuilds)
         out = {"probes/elevation": self.elevation(inputs, state), "sensors/pressure": pressure,
@@ -251,8 +258,9 @@ class Simulation:
                "left_domain": health["left_domain"]}
         if self.track_peaks:
             if peak is None:
-                peak = (pressure, jnp.broadcast_to(state.step, pressure.shape))
-            out["sensors/peak_pressure"], out["sensors/peak_step"] = peak
+                peak = (pressure, jnp.broadcast_to(state.step, pressure.shape), pressure)
+            (out["sensors/peak_pressure"], out["sensors/peak_step"],
+             out["sensors/mean_pressure"]) = peak
         if state.energy is not None:
             sys = self.bound(inputs)
             kinetic, potential, compression = energies(
@@ -272,12 +280,14 @@ class Simulation:
         n = sys.steps_per_output
         n_sensors = self.sensor_points.shape[0]
 
-        def record(s, peak, peak_step):
+        def record(s, acc):
+            """The every-step sensor tally (peak (S,), its step (S,), sum (S,))."""
             if not self.track_peaks:
-                return peak, peak_step
+                return acc
+            peak, peak_step, total = acc
             p = self.sensor_pressure(inputs, s)
             higher = p > peak
-            return jnp.where(higher, p, peak), jnp.where(higher, s.step, peak_step)
+            return jnp.where(higher, p, peak), jnp.where(higher, s.step, peak_step), total + p
 
         def stale(s, nb):
             return sys.neighbors.needs_rebuild(sys.all_positions(sys.drift(s)[1]), nb)
@@ -288,30 +298,31 @@ class Simulation:
                 return (c[1] < n) & ~stale(c[0], nb)
 
             def one(c):
-                s, k, peak, peak_step = c
+                s, k, acc = c
                 v_half, position = sys.drift(s)
                 s = sys.complete(s, v_half, position, nb, sys.params, sys.motion)
-                return (s, k + 1, *record(s, peak, peak_step))
+                return s, k + 1, record(s, acc)
             return jax.lax.while_loop(go_on, one, carry)
 
         def rebuild_step(c):
-            s, nb, k, rebuilds, peak, peak_step = c
+            s, nb, k, rebuilds, acc = c
             v_half, position = sys.drift(s)
             nb = sys.neighbors.rebuild(sys.all_positions(position), nb)
             s = sys.complete(s, v_half, position, nb, sys.params, sys.motion)
-            return (s, nb, k + 1, rebuilds + 1, *record(s, peak, peak_step))
+            return s, nb, k + 1, rebuilds + 1, record(s, acc)
 
         def stretch(c):
-            s, nb, k, rebuilds, peak, peak_step = c
-            s, k, peak, peak_step = steps_with(nb, (s, k, peak, peak_step))
-            c = (s, nb, k, rebuilds, peak, peak_step)
+            s, nb, k, rebuilds, acc = c
+            s, k, acc = steps_with(nb, (s, k, acc))
+            c = (s, nb, k, rebuilds, acc)
             return jax.lax.cond(k < n, rebuild_step, lambda c: c, c)
 
-        init = (state, nbrs, jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32),
-                jnp.full((n_sensors,), -jnp.inf, sys.dtype), jnp.zeros((n_sensors,), jnp.int32))
-        state, nbrs, _, rebuilds, peak, peak_step = jax.lax.while_loop(
+        tally = (jnp.full((n_sensors,), -jnp.inf, sys.dtype), jnp.zeros((n_sensors,), jnp.int32),
+                 jnp.zeros((n_sensors,), sys.dtype))
+        init = (state, nbrs, jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32), tally)
+        state, nbrs, _, rebuilds, (peak, peak_step, total) = jax.lax.while_loop(
             lambda c: c[2] < n, stretch, init)
-        return state, nbrs, self.rows(inputs, state, rebuilds, (peak, peak_step))
+        return state, nbrs, self.rows(inputs, state, rebuilds, (peak, peak_step, total / n))
 
     def chunk(self, inputs: CaseInputs, state: SPHState, nbrs, n_outputs: int):
         """Advance ``n_outputs`` output intervals of one case: (state, nbrs, rows: dataset
@@ -365,7 +376,8 @@ class Simulation:
         p, s = len(self.scene.probes.x), int(self.sensor_points.shape[0])
         shapes = {"probes/elevation": (p,), "sensors/pressure": (s,)}
         if self.track_peaks:
-            shapes.update({"sensors/peak_pressure": (s,), "sensors/peak_time": (s,)})
+            shapes.update({"sensors/peak_pressure": (s,), "sensors/peak_time": (s,),
+                           "sensors/mean_pressure": (s,)})
         shapes.update({f"health/{k}": () for k in HEALTH_SERIES})
         if self.system.energy_budget:
             shapes.update({f"energy/{k}": () for k in ENERGY_SERIES})
@@ -441,5 +453,12 @@ def make_simulation(scene: Scene, energy_budget: bool | None = None) -> Simulati
                        scene.numerics.dx, scene.smoothing_length)
     sensors = jnp.asarray(np.asarray(scene.sensors.positions, float).reshape(-1, 2),
                           system.dtype)
+    face = ()
+    if scene.sensors.face > 0 and sensors.shape[0]:
+        nodes, weights = face_nodes(scene.sensors.positions, scene.sensors.face,
+                                    scene.tank.length)
+        face = (jnp.asarray(nodes.reshape(-1, 2), system.dtype),
+                jnp.asarray(weights, system.dtype))
     return Simulation(scene=scene, system=system, probe_geometry=geom, sensor_points=sensors,
+                      sensor_face=face,
                       outputs_per_chunk=_chunk_outputs(scene, n_outputs), n_outputs=n_outputs)

@@ -14,6 +14,9 @@ Layout (SI units; T output times, P probes, S sensors, Nf fluid and Nw wall part
     walls/position    (Nw, 2)  m, tank frame
     sensors/peak_pressure (T, S)  Pa, highest reading over every step of the interval
     sensors/peak_time (T, S)   s, when (SPH with sensors.peak_every_step)
+    sensors/mean_pressure (T, S)  Pa, mean reading over the steps of the interval (the same;
+                               with run.output_interval = 1 ms, peak and mean are an
+                               experiment's 1 ms block max and block mean)
     health/time       (T,)     s
     health/max_density_error (T,)  max |rho / rho0 - 1|
     health/max_speed  (T,)     m/s, tank frame;  health/max_mach (T,)  max |v| / c0
@@ -205,6 +208,7 @@ class Results:
     energy: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
     peak_pressure: np.ndarray | None = None   # (T, S) Pa, every-step peak of each interval
     peak_time: np.ndarray | None = None       # (T, S) s
+    mean_pressure: np.ndarray | None = None   # (T, S) Pa, every-step mean of each interval
 
     @property
     def status(self) -> str:
@@ -251,7 +255,7 @@ def load_results(path: str | Path) -> Results | SweepResults:
         health = {k: f["health"][k][()] for k in f["health"]} if "health" in f else {}
         energy = {k: f["energy"][k][()] for k in f["energy"]} if "energy" in f else {}
         peaks = [f[f"sensors/{k}"][()] if f"sensors/{k}" in f else None
-                 for k in ("peak_pressure", "peak_time")]
+                 for k in ("peak_pressure", "peak_time", "mean_pressure")]
         snaps = sorted(f["snapshots"])
         snap_t = np.array([f["snapshots"][s].attrs["time"] for s in snaps])
         return Results(
@@ -261,7 +265,7 @@ def load_results(path: str | Path) -> Results | SweepResults:
             sensor_time=f["sensors/time"][()], sensor_position=f["sensors/position"][()],
             pressure=f["sensors/pressure"][()], wall_position=f["walls/position"][()],
             health=health, snapshot_times=snap_t, energy=energy, peak_pressure=peaks[0],
-            peak_time=peaks[1])
+            peak_time=peaks[1], mean_pressure=peaks[2])
 
 
 # --------------------------------------------------------------------------------------------
@@ -275,7 +279,8 @@ def load_results(path: str | Path) -> Results | SweepResults:
 #     probes/time (T,), probes/x (P,), probes/elevation (C, T, P)   NaN where not computed
 #     sensors/time (T,), sensors/position (S, 2), sensors/pressure (C, T, S)
 #     health/time (T,), health/<name> (C, T)                        (SPH only)
-#     sensors/peak_pressure, sensors/peak_time (C, T, S)  (SPH with sensors.peak_every_step)
+#     sensors/peak_pressure, sensors/peak_time, sensors/mean_pressure (C, T, S)  (SPH with
+#                                 sensors.peak_every_step)
 #     energy/time (T,), energy/<name> (C, T)             (SPH with run.energy_budget)
 #     cases/label (C,)        human-readable label of each case
 #     cases/<key> (C,)        the value of each swept key, e.g. cases/pitch.phase_deg
@@ -466,6 +471,7 @@ class SweepResults:
     energy: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)   # {name: (C, T)}
     peak_pressure: np.ndarray | None = None   # (C, T, S) Pa, every-step peak of each interval
     peak_time: np.ndarray | None = None       # (C, T, S) s
+    mean_pressure: np.ndarray | None = None   # (C, T, S) Pa, every-step mean of each interval
     statistics: dict[str, Any] | None = None  # the statistics/ group, {"probes/...": array}
 
     @property
@@ -530,6 +536,8 @@ def _load_sweep(path: Path, f) -> SweepResults:
         else {},
         peak_pressure=f["sensors/peak_pressure"][()] if "sensors/peak_pressure" in f else None,
         peak_time=f["sensors/peak_time"][()] if "sensors/peak_time" in f else None,
+        mean_pressure=(f["sensors/mean_pressure"][()] if "sensors/mean_pressure" in f
+                       else None),
         statistics=_read_statistics(f) if "statistics" in f else None)
 
 

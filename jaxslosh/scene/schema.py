@@ -313,6 +313,9 @@ class Sensors:
     peak_every_step: bool = _f("bool", True, doc="SPH: read the sensors at every step and "
                                "keep each output interval's peak (`sensors/peak_pressure`: "
                                "impacts)")
+    face: float = _f("float", 0.0, doc="SPH: diameter of each transducer's (circular) face; "
+                     "the reading is the pressure averaged over it (0 = at the point)",
+                     unit="m", lo=0, hi=0.5)
 
 
 @dataclass(frozen=True)
@@ -942,6 +945,12 @@ def _check_probes_and_sensors(s: Scene) -> None:
         if not (on_side or on_bottom or on_top):
             raise _fail(name, f"[{x:g}, {z:g}] must lie on a wall (x = 0 or {tank.length:g}), "
                         f"the bottom (z = 0) or the ceiling (z = {tank.height:g})")
+        half = 0.5 * s.sensors.face
+        along, extent = (z, tank.height) if on_side else (x, tank.length)
+        if half > 0 and (along - half < -tol or along + half > extent + tol):
+            raise _fail("sensors.face", f"a face of {s.sensors.face:g} m centred at "
+                        f"[{x:g}, {z:g}] runs past the end of its wall (0 to {extent:g} m "
+                        "along it): give a smaller face or move the sensor")
     if s.record is not None:
         if not s.record.file:
             raise _fail("record.file", "is required in a [record] table")

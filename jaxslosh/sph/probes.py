@@ -15,7 +15,14 @@ the reading (unlike "the highest particle"). The reading is differentiable in th
 positions almost everywhere.
 
 Pressure sensor: eq. (17) at the sensor point (see :mod:`jaxslosh.sph.boundaries`), from all fluid
-particles within 3h; 0 Pa when dry.
+particles within 3h; 0 Pa when dry. A transducer of face diameter D (``sensors.face``) reads
+the pressure averaged over its circular face. In 2D the pressure varies only along the wall, so
+the face average is int p(s) w(s) ds / int w ds with the chord weight w(s) = sqrt(1 - (2s/D)^2)
+(s along the wall from the centre): Gauss-Chebyshev quadrature of the second kind,
+
+    s_k = (D / 2) cos(k pi / (n + 1)),  w_k ~ sin^2(k pi / (n + 1)),  k = 1..n   (n = FACE_NODES)
+
+exact for p polynomial of degree <= 2n - 1 in s (so a linear field reads its centre value).
 """
 
 from __future__ import annotations
@@ -29,7 +36,10 @@ from jaxslosh.motion import body_force
 from jaxslosh.sph.boundaries import sensor_pressure
 from jaxslosh.sph.kernels import SUPPORT, kernel_from_r2
 
-__all__ = ["ProbeGeometry", "make_probes", "probe_elevation", "sensor_readings"]
+__all__ = ["ProbeGeometry", "make_probes", "probe_elevation", "sensor_readings", "face_nodes",
+           "FACE_NODES"]
+
+FACE_NODES = 5   # quadrature nodes across a transducer face
 
 
 @dataclass(frozen=True)
@@ -101,6 +111,22 @@ def probe_elevation(geom: ProbeGeometry, position, volume):
     surface = jnp.where(k == 0, 0.0, z_lo + frac * dz)
     surface = jnp.where(any_below, surface, zs[-1])
     return surface - geom.depth
+
+
+def face_nodes(positions, face: float, length: float, n: int = FACE_NODES
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """(points (S, n, 2) m, weights (n,) summing to 1) of the face quadrature (module
+    docstring) of sensors at ``positions`` (S, 2): along z on a side wall (x = 0 or x = l),
+    along x on the bottom or the ceiling. ``face`` = 0 gives the points themselves (n = 1)."""
+    pos = np.asarray(positions, float).reshape(-1, 2)
+    if face <= 0:
+        return pos[:, None, :], np.ones(1)
+    k = np.arange(1, n + 1)
+    s = 0.5 * face * np.cos(k * np.pi / (n + 1))
+    w = np.sin(k * np.pi / (n + 1)) ** 2
+    side = (np.abs(pos[:, 0]) < 1e-9) | (np.abs(pos[:, 0] - length) < 1e-9)
+    along = np.where(side[:, None], np.array([0.0, 1.0]), np.array([1.0, 0.0]))   # (S, 2)
+    return pos[:, None, :] + s[None, :, None] * along[:, None, :], w / w.sum()
 
 
 def sensor_readings(points, motion, time, position, density, pressure, h):

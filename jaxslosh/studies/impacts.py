@@ -1,0 +1,145 @@
+"""Impact metrics of a wall-pressure series: what a sloshing-impact comparison reports.
+
+A measured impact record (SPHERIC Test 10: 1 kHz, each sample the mean and the max of a 1 ms
+block) and a simulation's every-step sensor series are compared like for like by first reducing
+both to the same blocks (:func:`block_series`). Then, for each impact (:func:`impact_metrics`):
+
+- arrival time t_a (s): the time of the block max at the impact's peak;
+- peak (Pa): that block max;
+- rise/fall above half the peak: the contiguous interval around the peak where the series
+  stays above peak / 2, its duration (s) and the pressure impulse I = int p dt over it (Pa s,
+  trapezoidal rule on the series given);
+- plateau (Pa): the mean pressure from t_a + 0.1 s to t_a + 0.2 s (the post-impact
+  hydrostatic-like load; PHYSICS_NOTES s.4 gives 4-6.5 mbar for the stored run).
+
+Impacts are the local maxima above ``threshold`` (Pa) that are the largest within
+``separation`` (s) on either side. For the whole record: the slow pre-impact swing (the
+largest pressure before the first impact's rise, :func:`pre_impact_swing`) and, against a
+reference series, the RMS of the difference of the block means (:func:`series_rms`).
+
+A run with ``run.output_interval = 0.001`` writes these blocks itself: ``sensors/peak_pressure``
+and ``sensors/mean_pressure`` are the every-step maximum and mean of each interval.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Impact", "block_series", "find_impacts", "impact_metrics", "pre_impact_swing",
+           "series_rms", "run_impacts"]
+
+
+@dataclass(frozen=True)
+class Impact:
+    """One impact (SI units: s, Pa, Pa s)."""
+
+    arrival: float
+    peak: float
+    duration_above_half: float
+    impulse: float
+    plateau: float
+
+
+def block_series(t, p, block: float = 1e-3):
+    """(block centre times, block means, block maxima) of a series ``p(t)`` over consecutive
+    blocks of ``block`` seconds starting at t[0] (the experiment's 1 ms sampling). A block
+    without samples is dropped."""
+    t, p = np.asarray(t, float), np.asarray(p, float)
+    if t.ndim != 1 or t.shape != p.shape:
+        raise ValueError(f"block_series: t and p must be equal 1D arrays, got {t.shape} and "
+                         f"{p.shape}")
+    k = np.floor((t - t[0]) / block + 1e-9).astype(int)
+    ids, start = np.unique(k, return_index=True)
+    mean = np.add.reduceat(p, start) / np.diff(np.append(start, len(p)))
+    peak = np.maximum.reduceat(p, start)
+    return t[0] + (ids + 0.5) * block, mean, peak
+
+
+def find_impacts(t, p, threshold: float, separation: float = 0.5) -> np.ndarray:
+    """Indices of the impacts: samples above ``threshold`` (Pa) that are the largest within
+    ``separation`` (s) before and after them (first of equal maxima)."""
+    t, p = np.asarray(t, float), np.asarray(p, float)
+    out: list[int] = []
+    for i in np.flatnonzero(p > threshold):
+        a, b = np.searchsorted(t, [t[i] - separation, t[i] + separation], side="left")
+        if p[i] >= p[a:b + 1].max() and (not out or t[i] - t[out[-1]] > separation):
+            out.append(int(i))
+    return np.asarray(out, int)
+
+
+def _half_interval(p, i) -> tuple[int, int]:
+    half = 0.5 * p[i]
+    lo = i
+    while lo > 0 and p[lo - 1] > half:
+        lo -= 1
+    hi = i
+    while hi < len(p) - 1 and p[hi + 1] > half:
+        hi += 1
+    return lo, hi
+
+
+def impact_metrics(t, p, threshold: float, separation: float = 0.5,
+                   plateau_window: tuple[float, float] = (0.1, 0.2)) -> list[Impact]:
+    """The :class:`Impact` of every impact of ``p(t)`` (module docstring); ``t`` s, ``p`` Pa
+    (a block-max series for peaks like the experiment's)."""
+    t, p = np.asarray(t, float), np.asarray(p, float)
+    impacts = []
+    for i in find_impacts(t, p, threshold, separation):
+        lo, hi = _half_interval(p, i)
+        seg = slice(lo, hi + 1)
+        ps, ts = p[seg], t[seg]
+        impulse = float(np.sum(0.5 * (ps[1:] + ps[:-1]) * np.diff(ts)))   # trapezoidal
+        after = (t >= t[i] + plateau_window[0]) & (t <= t[i] + plateau_window[1])
+        plateau = float(p[after].mean()) if after.any() else float("nan")
+        impacts.append(Impact(arrival=float(t[i]), peak=float(p[i]),
+                              duration_above_half=float(t[hi] - t[lo]), impulse=impulse,
+                              plateau=plateau))
+    return impacts
+
+
+def pre_impact_swing(t, p, threshold: float, separation: float = 0.5) -> float:
+    """The largest pressure (Pa) before the first impact's rise, which starts at the lowest
+    pressure of the ``separation`` seconds before the impact (the whole series' maximum if it
+    has no impact)."""
+    t, p = np.asarray(t, float), np.asarray(p, float)
+    first = find_impacts(t, p, threshold, separation)
+    if len(first) == 0:
+        return float(p.max())
+    i = int(first[0])
+    a = int(np.searchsorted(t, t[i] - separation))
+    foot = a + int(np.argmin(p[a:i + 1]))
+    return float(p[:foot + 1].max())
+
+
+def series_rms(t, p, t_ref, p_ref, window: tuple[float, float] | None = None) -> float:
+    """RMS (Pa) of p - p_ref at the reference times (``p`` interpolated linearly), over
+    ``window`` (s) if given."""
+    t_ref, p_ref = np.asarray(t_ref, float), np.asarray(p_ref, float)
+    m = (t_ref >= np.min(t)) & (t_ref <= np.max(t))
+    if window is not None:
+        m &= (t_ref >= window[0]) & (t_ref <= window[1])
+    if not m.any():
+        raise ValueError("series_rms: the reference has no samples inside the series' span")
+    return float(np.sqrt(np.mean((np.interp(t_ref[m], t, p) - p_ref[m]) ** 2)))
+
+
+def run_impacts(run_dir, threshold: float, separation: float = 0.5, sensor: int = 0
+                ) -> tuple[list[Impact], float]:
+    """(impacts, pre-impact swing in Pa) of sensor ``sensor`` of a run's results.h5: from the
+    every-step peaks of each output interval where the run kept them (sensors/peak_pressure,
+    the block max), else from the readings at the output times. ``jaxslosh impacts DIR``."""
+    from jaxslosh.output.results import SweepResults, load_results
+
+    res = load_results(run_dir)
+    if isinstance(res, SweepResults):
+        raise ValueError(f"{run_dir}: a sweep; give one case's run directory")
+    if res.pressure.shape[1] == 0:
+        raise ValueError(f"{run_dir}: the run has no pressure sensors")
+    if not 0 <= sensor < res.pressure.shape[1]:
+        raise ValueError(f"sensor {sensor}: the run has sensors 0 to {res.pressure.shape[1] - 1}")
+    series = res.peak_pressure if res.peak_pressure is not None else res.pressure
+    t, p = res.sensor_time, series[:, sensor]
+    return (impact_metrics(t, p, threshold, separation),
+            pre_impact_swing(t, p, threshold, separation))

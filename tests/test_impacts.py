@@ -1,0 +1,140 @@
+"""Impact metrics (jaxslosh.studies.impacts) on a synthetic series with known impacts, and the
+sensor face model (jaxslosh.sph.probes.face_nodes): a face average of a linear pressure field is
+its centre value."""
+
+import numpy as np
+import pytest
+
+from helpers import make_scene
+from jaxslosh.engine.program import case_inputs
+from jaxslosh.sph.probes import face_nodes
+from jaxslosh.studies.impacts import (
+    block_series,
+    impact_metrics,
+    pre_impact_swing,
+    series_rms,
+)
+from jaxslosh.studies.run import make_simulation
+
+IMPACTS = [(1.0, 3000.0, 0.010, 400.0), (2.5, 4000.0, 0.020, 600.0), (4.0, 2000.0, 0.004, 500.0)]
+
+
+def _synthetic(dt=1e-4):
+    """A slow 350 Pa hump at 0.5 s, then triangles (time, peak P, half-base b) each followed
+    by a plateau L from t + 0.05 to t + 0.3 s, sampled every dt (an every-step series)."""
+    t = np.arange(0.0, 5.0, dt)
+    p = 350.0 * np.exp(-(((t - 0.5) / 0.1) ** 2))
+    for tk, peak, b, level in IMPACTS:
+        p = np.maximum(p, peak * np.clip(1 - np.abs(t - tk) / b, 0, None))
+        p = np.where((t > tk + 0.05) & (t < tk + 0.3), level, p)
+    return t, p
+
+
+def test_impact_metrics_of_known_impacts():
+    t, p = _synthetic()
+    tb, mean, peak = block_series(t, p, 1e-3)
+    assert len(tb) == 5000 and np.all(peak >= mean)
+    found = impact_metrics(tb, peak, threshold=1000.0)
+    assert len(found) == len(IMPACTS)
+    for imp, (tk, pk, b, level) in zip(found, IMPACTS, strict=True):
+        assert abs(imp.arrival - tk) <= 1e-3                    # within one block
+        assert imp.peak == pytest.approx(pk, rel=0.01)          # a sample sits on the apex
+        # above half the peak for b seconds, with the impulse 0.75 P b of the top half
+        assert abs(imp.duration_above_half - b) <= 2e-3
+        assert imp.impulse == pytest.approx(0.75 * pk * b, rel=0.15, abs=0.75 * pk * 1e-3)
+        assert imp.plateau == pytest.approx(level, rel=1e-9)
+    # on the every-step series itself the impulse is exact to the trapezoidal rule
+    fine = impact_metrics(t, p, threshold=1000.0)
+    for imp, (_, pk, b, _) in zip(fine, IMPACTS, strict=True):
+        assert imp.impulse == pytest.approx(0.75 * pk * b, rel=0.02)
+    assert pre_impact_swing(tb, peak, threshold=1000.0) == pytest.approx(350.0, rel=1e-3)
+
+
+def test_block_series_and_rms():
+    t = np.arange(0, 0.01, 1e-4)                 # 10 blocks of 10 samples of a ramp
+    tb, mean, peak = block_series(t, t, 1e-3)
+    np.testing.assert_allclose(tb, (np.arange(10) + 0.5) * 1e-3)
+    np.testing.assert_allclose(mean, np.arange(10) * 1e-3 + 4.5e-4, rtol=1e-9)
+    np.testing.assert_allclose(peak, np.arange(10) * 1e-3 + 9e-4, rtol=1e-9)
+    assert series_rms(t, t + 2.0, t, t) == pytest.approx(2.0)
+    with pytest.raises(ValueError, match="block_series"):
+        block_series(t, t[:-1])
+
+
+def test_face_average_of_a_linear_field_is_the_centre_value():
+    nodes, w = face_nodes([[0.0, 0.15], [0.4, 0.0]], face=0.04, length=0.8)
+    assert nodes.shape == (2, 5, 2) and w.sum() == pytest.approx(1.0)
+    np.testing.assert_allclose(nodes[0, :, 0], 0.0)          # along z on the side wall
+    np.testing.assert_allclose(nodes[1, :, 1], 0.0)          # along x on the bottom
+    for a, b in [(1000.0, -9810.0), (5.0, 3.0)]:
+        linear = a + b * nodes[..., 1] + 2 * b * nodes[..., 0]
+        np.testing.assert_allclose(linear @ w, a + b * np.array([0.15, 0.0])
+                                   + 2 * b * np.array([0.0, 0.4]), rtol=1e-12)
+    # a quadratic gives the circular face's chord-weighted mean: <s^2> = D^2 / 16
+    s = nodes[0, :, 1] - 0.15
+    assert (s**2) @ w == pytest.approx(0.04**2 / 16, rel=1e-9)
+
+
+def test_face_sensor_reads_the_hydrostatic_pressure_of_its_centre():
+    """The still-water wall pressure is linear in z: the face reading (D = 0.05 m, 5 nodes)
+    equals the point reading at the centre within the kernel interpolation's own variation
+    (measured 1e-7) and both are rho g (d - z) within 2 % (measured 0.008 %), at t = 0."""
+    readings = {}
+    for face in (0.0, 0.05):
+        scene = make_scene(sensors={"positions": [[0.0, 0.1]], "face": face})
+        sim = make_simulation(scene)
+        inputs = case_inputs(scene, sim.system)
+        nbrs = sim.system.neighbors.allocate(sim.system.all_positions(inputs.position))
+        state = sim.init(inputs, nbrs)
+        readings[face] = float(sim.sensor_pressure(inputs, state)[0])
+    hydro = 1000.0 * 9.81 * (0.3 - 0.1)
+    assert readings[0.0] == pytest.approx(hydro, rel=0.02)
+    assert readings[0.05] == pytest.approx(readings[0.0], rel=1e-4)
+
+
+def test_a_face_past_the_end_of_its_wall_is_rejected():
+    from jaxslosh.scene import SceneError
+
+    with pytest.raises(SceneError, match="sensors.face"):
+        make_scene(sensors={"positions": [[0.0, 0.01]], "face": 0.05})
+
+
+def test_runs_write_the_block_mean_and_max_of_every_step(tmp_path):
+    """sensors/mean_pressure and sensors/peak_pressure are the mean and the maximum of the
+    every-step readings of each output interval: with output_interval = 1 ms, an experiment's
+    1 ms block mean and block max. Still water, 0.06 s: mean <= peak in every block, and the
+    block mean is within the acoustic noise (2 %) of the reading at the block's end."""
+    import jaxslosh
+
+    scene = make_scene(sensors={"positions": [[0.0, 0.1]]},
+                       run={"duration": 0.06, "output_interval": 0.001})
+    res = jaxslosh.run(scene, out=tmp_path, progress=False, plot=False)
+    assert res.mean_pressure.shape == res.peak_pressure.shape == res.pressure.shape
+    assert np.all(res.mean_pressure <= res.peak_pressure + 1e-9)
+    np.testing.assert_allclose(res.mean_pressure[1:], res.pressure[1:], rtol=0.02)
+    np.testing.assert_array_equal(res.mean_pressure[0], res.pressure[0])
+
+
+def test_impacts_from_the_command_line(tmp_path):
+    """`jaxslosh impacts DIR` reads a run's sensor (its every-step block maxima) and prints
+    the table; the still-water run has none above 5 kPa and says so; a bad sensor index is a
+    one-line error."""
+    import subprocess
+    import sys
+
+    import jaxslosh
+
+    scene = make_scene(sensors={"positions": [[0.0, 0.1]]},
+                       run={"duration": 0.04, "output_interval": 0.002})
+    jaxslosh.run(scene, out=tmp_path, progress=False, plot=False)
+    cmd = [sys.executable, "-m", "jaxslosh", "impacts", str(tmp_path)]
+    ok = subprocess.run([*cmd, "--threshold", "5000"], capture_output=True, text=True,
+                        timeout=120)
+    assert ok.returncode == 0, ok.stderr
+    assert "no impact above 5000 Pa" in ok.stdout
+    low = subprocess.run([*cmd, "--threshold", "1000"], capture_output=True, text=True,
+                         timeout=120)
+    assert low.returncode == 0 and "impacts above 1000 Pa" in low.stdout
+    bad = subprocess.run([*cmd, "--threshold", "1000", "--sensor", "3"], capture_output=True,
+                         text=True, timeout=120)
+    assert bad.returncode == 2 and "sensor 3" in bad.stderr
