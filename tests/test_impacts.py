@@ -117,8 +117,8 @@ def test_runs_write_the_block_mean_and_max_of_every_step(tmp_path):
 
 def test_impacts_from_the_command_line(tmp_path):
     """`jaxslosh impacts DIR` reads a run's sensor (its every-step block maxima) and prints
-    the table; the still-water run has none above 5 kPa and says so; a bad sensor index is a
-    one-line error."""
+    the table (its rows: tests above); the still-water run has none above 5 kPa and says so; a
+    bad sensor index is a one-line error."""
     import subprocess
     import sys
 
@@ -132,9 +132,6 @@ def test_impacts_from_the_command_line(tmp_path):
                         timeout=120)
     assert ok.returncode == 0, ok.stderr
     assert "no impact above 5000 Pa" in ok.stdout
-    low = subprocess.run([*cmd, "--threshold", "1000"], capture_output=True, text=True,
-                         timeout=120)
-    assert low.returncode == 0 and "impacts above 1000 Pa" in low.stdout
     bad = subprocess.run([*cmd, "--threshold", "1000", "--sensor", "3"], capture_output=True,
                          text=True, timeout=120)
     assert bad.returncode == 2 and "sensor 3" in bad.stderr

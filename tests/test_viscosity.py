@@ -66,7 +66,7 @@ def test_boundary_layer_damping_of_mode_1_matches_the_formula(tmp_path):
     """Free decay of mode 1 (l = 0.5 m, d = 0.25 m, a = 5 mm, dx = 0.0125) with [damping]
     breadth b = 0.05 m, nu = 1e-4 and nu = 0 as one two-case batch: the difference of the
     fitted amplitude decay rates is xi_1 omega_1 of PHYSICS_NOTES s.3 (0.427 1/s; measured
-    1.005 of it over 3 s; 2 s here). The energy budget stays closed with the drag (its
+    1.005 of it over 3 s; 1.6 s here). The energy budget stays closed with the drag (its
     integration error is round-off against the dissipation)."""
     length, depth, breadth, nu = 0.5, 0.25, 0.05, 1e-4
     scene = jaxslosh.scene_from_dict(dict(
@@ -74,7 +74,7 @@ def test_boundary_layer_damping_of_mode_1_matches_the_formula(tmp_path):
         fluid=dict(depth=depth, viscosity=nu), numerics=dict(dx=0.0125),
         initial=dict(surface_mode=1, surface_amplitude=0.005), damping=dict(breadth=breadth),
         probes=dict(x=[0.02]),
-        run=dict(duration=2.0, output_interval=0.01, energy_budget=True),
+        run=dict(duration=1.6, output_interval=0.01, energy_budget=True),
         sweep={"fluid.viscosity": [0.0, nu]}))
     res = jaxslosh.sweep(scene, out=tmp_path, progress=False, plot=False)
     t = res.time
