@@ -62,7 +62,7 @@ def test_block_series_and_rms():
 
 
 def test_face_average_of_a_linear_field_is_the_centre_value():
-    nodes, w = face_nodes([[0.0, 0.15], [0.4, 0.0]], face=0.04, length=0.8)
+    nodes, w = face_nodes([[0.0, 0.15], [0.4, 0.0]], face=0.04, side=[True, False])
     assert nodes.shape == (2, 5, 2) and w.sum() == pytest.approx(1.0)
     np.testing.assert_allclose(nodes[0, :, 0], 0.0)          # along z on the side wall
     np.testing.assert_allclose(nodes[1, :, 1], 0.0)          # along x on the bottom

@@ -45,7 +45,7 @@ import numpy as np
 
 from jaxslosh.motion import Motion, make_motion
 from jaxslosh.output.results import HEALTH_SERIES
-from jaxslosh.scene import Scene
+from jaxslosh.scene import Scene, on_side_wall
 from jaxslosh.sph.energy import ENERGY_SERIES, energies
 from jaxslosh.sph.forces import (
     SPHParams,
@@ -455,8 +455,8 @@ def make_simulation(scene: Scene, energy_budget: bool | None = None) -> Simulati
                           system.dtype)
     face = ()
     if scene.sensors.face > 0 and sensors.shape[0]:
-        nodes, weights = face_nodes(scene.sensors.positions, scene.sensors.face,
-                                    scene.tank.length)
+        side = [on_side_wall(scene.tank, x) for x, _ in scene.sensors.positions]
+        nodes, weights = face_nodes(scene.sensors.positions, scene.sensors.face, side)
         face = (jnp.asarray(nodes.reshape(-1, 2), system.dtype),
                 jnp.asarray(weights, system.dtype))
     return Simulation(scene=scene, system=system, probe_geometry=geom, sensor_points=sensors,

@@ -55,6 +55,8 @@ __all__ = [
     "scene_from_dict",
     "scene_to_toml",
     "natural_frequency",
+    "on_side_wall",
+    "sensor_tolerance",
     "scene_to_dict",
     "parse_override",
     "reference_markdown",
@@ -925,19 +927,30 @@ def _check_consistency(s: Scene) -> None:
         _check_numerics(s)
 
 
+def sensor_tolerance(tank: Tank) -> float:
+    """How far (m) a sensor may sit from a wall line and still be on it."""
+    return 1e-9 + 1e-6 * max(tank.length, tank.height)
+
+
+def on_side_wall(tank: Tank, x: float) -> bool:
+    """Whether a sensor at x (m from the left wall) lies on a side wall (x = 0 or x = l)."""
+    tol = sensor_tolerance(tank)
+    return abs(x) <= tol or abs(x - tank.length) <= tol
+
+
 def _check_probes_and_sensors(s: Scene) -> None:
     tank = s.tank
     for i, x in enumerate(s.probes.x):
         if not 0.0 < x < tank.length:
             raise _fail(f"probes.x[{i}]", f"must lie inside the tank, 0 < x < {tank.length:g} m "
                         f"(got {x:g})")
-    tol = 1e-9 + 1e-6 * max(tank.length, tank.height)
+    tol = sensor_tolerance(tank)
     for i, (x, z) in enumerate(s.sensors.positions):
         name = f"sensors.positions[{i}]"
         if not (-tol <= x <= tank.length + tol and -tol <= z <= tank.height + tol):
             raise _fail(name, f"[{x:g}, {z:g}] lies outside the tank "
                         f"[0, {tank.length:g}] x [0, {tank.height:g}] m")
-        on_side = abs(x) <= tol or abs(x - tank.length) <= tol
+        on_side = on_side_wall(tank, x)
         on_bottom = abs(z) <= tol
         on_top = abs(z - tank.height) <= tol
         if on_top and not on_side and not tank.ceiling:

@@ -113,18 +113,19 @@ def probe_elevation(geom: ProbeGeometry, position, volume):
     return surface - geom.depth
 
 
-def face_nodes(positions, face: float, length: float, n: int = FACE_NODES
+def face_nodes(positions, face: float, side, n: int = FACE_NODES
                ) -> tuple[np.ndarray, np.ndarray]:
     """(points (S, n, 2) m, weights (n,) summing to 1) of the face quadrature (module
-    docstring) of sensors at ``positions`` (S, 2): along z on a side wall (x = 0 or x = l),
-    along x on the bottom or the ceiling. ``face`` = 0 gives the points themselves (n = 1)."""
+    docstring) of sensors at ``positions`` (S, 2): along z for those on a side wall (``side``
+    (S,) bool, :func:`jaxslosh.scene.on_side_wall`), along x on the bottom or the ceiling.
+    ``face`` = 0 gives the points themselves (n = 1)."""
     pos = np.asarray(positions, float).reshape(-1, 2)
     if face <= 0:
         return pos[:, None, :], np.ones(1)
     k = np.arange(1, n + 1)
     s = 0.5 * face * np.cos(k * np.pi / (n + 1))
     w = np.sin(k * np.pi / (n + 1)) ** 2
-    side = (np.abs(pos[:, 0]) < 1e-9) | (np.abs(pos[:, 0] - length) < 1e-9)
+    side = np.asarray(side, bool).reshape(-1)
     along = np.where(side[:, None], np.array([0.0, 1.0]), np.array([1.0, 0.0]))   # (S, 2)
     return pos[:, None, :] + s[None, :, None] * along[:, None, :], w / w.sum()
 

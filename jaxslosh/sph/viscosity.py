@@ -44,6 +44,7 @@ import math
 
 import jax.numpy as jnp
 
+from jaxslosh.scene import natural_frequency
 from jaxslosh.sph.forces import PairGeometry, SPHParams
 
 __all__ = ["laminar_coefficients", "boundary_layer_geometry", "boundary_layer_damping_ratio",
@@ -65,8 +66,8 @@ def boundary_layer_geometry(mode: int, length: float, depth: float, gravity: flo
     G_n = k_n / sinh(2 k_n d) + (1 - 2 k_n d / sinh(2 k_n d)) / l (bottom and end walls)."""
     k = mode * math.pi / length
     s = math.sinh(2.0 * k * depth)
-    omega = math.sqrt(gravity * k * math.tanh(k * depth))
-    return omega, k / s + (1.0 - 2.0 * k * depth / s) / length
+    return (natural_frequency(mode, length, depth, gravity),
+            k / s + (1.0 - 2.0 * k * depth / s) / length)
 
 
 def boundary_layer_damping_ratio(nu, omega, geometry, breadth=None):

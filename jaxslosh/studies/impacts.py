@@ -27,6 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from jaxslosh.output.records import compare
+
 __all__ = ["Impact", "block_series", "find_impacts", "impact_metrics", "pre_impact_swing",
            "series_rms", "run_impacts"]
 
@@ -115,14 +117,14 @@ def pre_impact_swing(t, p, threshold: float, separation: float = 0.5) -> float:
 
 def series_rms(t, p, t_ref, p_ref, window: tuple[float, float] | None = None) -> float:
     """RMS (Pa) of p - p_ref at the reference times (``p`` interpolated linearly), over
-    ``window`` (s) if given."""
-    t_ref, p_ref = np.asarray(t_ref, float), np.asarray(p_ref, float)
-    m = (t_ref >= np.min(t)) & (t_ref <= np.max(t))
-    if window is not None:
-        m &= (t_ref >= window[0]) & (t_ref <= window[1])
-    if not m.any():
-        raise ValueError("series_rms: the reference has no samples inside the series' span")
-    return float(np.sqrt(np.mean((np.interp(t_ref[m], t, p) - p_ref[m]) ** 2)))
+    ``window`` (s) if given: :func:`jaxslosh.output.records.compare`'s RMS."""
+    t0, t1 = (-np.inf, None) if window is None else window
+    out = compare(np.asarray(t, float), np.asarray(p, float), np.asarray(t_ref, float),
+                  np.asarray(p_ref, float), t_start=t0, t_end=t1)
+    if out["points"] < 2:
+        raise ValueError("series_rms: the reference has fewer than two samples inside the "
+                         "series' span")
+    return out["rms"]
 
 
 def run_impacts(run_dir, threshold: float, separation: float = 0.5, sensor: int = 0
