@@ -1,9 +1,11 @@
 """Gradient calibration against the Faltinsen record: cost of a gradient, and what the two
 tiers reach.
 
-    python benchmarks/calibration.py gradient [--dx 0.02] [--duration 10] [--json]
+    python benchmarks/calibration.py gradient [--dx 0.02] [--duration 2] [--repeat 3] [--json]
         one misfit (forward run) against one misfit + gradient (reverse mode, checkpointed per
-        output interval), each in a fresh process: compile time, run time, peak RSS.
+        output interval and per step, then per interval only: ``remat_steps`` of
+        Simulation.gradient_series), each in a fresh process, the three processes run in
+        turn --repeat times: compile time, best run time over the repeats, peak RSS.
     python benchmarks/calibration.py fit [--dx 0.02] [--window 0 5] [--iterations 10]
                                          [--learning-rate 0.3] [--check-dx 0.01] [--json]
         calibrates numerics.alpha of the SPH scene and modal.damping of the linear and
@@ -39,7 +41,8 @@ OUT = Path("runs/bench_calibration")
 
 
 def _measure(kind: str, dx: float, duration: float) -> dict:
-    """In this process: compile and run one misfit (kind = forward) or misfit + gradient."""
+    """In this process: compile and run one misfit (kind = forward) or misfit + gradient
+    (kind = gradient: steps rematerialised; gradient_interval: per interval only)."""
     from jaxslosh.output.records import load_record, resolve_record
     from jaxslosh.studies.calibration import misfit_of, sph_series_fn
     from jaxslosh.studies.run import make_simulation
@@ -50,7 +53,8 @@ def _measure(kind: str, dx: float, duration: float) -> dict:
     times = np.arange(n_out + 1) * scene.run.output_interval
     t_rec, eta_rec = load_record(resolve_record(scene.record.file, scene.source))
     keep = t_rec <= times[-1]
-    series = sph_series_fn(sim, ("numerics.alpha",), n_out, 0)
+    series = sph_series_fn(sim, ("numerics.alpha",), n_out, 0,
+                           remat_steps=kind != "gradient_interval")
 
     def loss(values, nbrs):
         elevation, info = series(values, nbrs)
@@ -61,7 +65,8 @@ def _measure(kind: str, dx: float, duration: float) -> dict:
     # Capacity of a moving flow (the calibration takes that of its forward run): 1.3 x still.
     nbrs = sys_.neighbors.allocate(start)
     nbrs = sys_.neighbors.allocate(start, int(np.ceil(1.3 * nbrs.max_occupancy)))
-    fn = jax.value_and_grad(loss, has_aux=True) if kind == "gradient" else loss
+    gradient = kind.startswith("gradient")
+    fn = jax.value_and_grad(loss, has_aux=True) if gradient else loss
     x = np.array([scene.numerics.alpha], np.float32)
     t0 = time.perf_counter()
     compiled = jax.jit(fn).lower(x, nbrs).compile()
@@ -69,7 +74,7 @@ def _measure(kind: str, dx: float, duration: float) -> dict:
     t0 = time.perf_counter()
     out = jax.block_until_ready(compiled(x, nbrs))
     t_run = time.perf_counter() - t0
-    if kind == "gradient":
+    if gradient:
         (value, info), grad = out
         grad = float(np.asarray(grad)[0])
     else:
@@ -84,20 +89,31 @@ def _measure(kind: str, dx: float, duration: float) -> dict:
                 peak_rss_gib=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20, 2))
 
 
+KINDS = ("forward", "gradient", "gradient_interval")
+
+
 def gradient_part(args) -> list[dict]:
-    rows = []
-    for kind in ("forward", "gradient"):
-        cmd = [sys.executable, __file__, "_measure", kind, "--dx", str(args.dx),
-               "--duration", str(args.duration)]
-        done = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ))
-        if done.returncode != 0:
-            sys.exit(f"{kind} failed:\n{done.stderr[-3000:]}")
-        rows.append(json.loads(done.stdout.strip().splitlines()[-1]))
-        print(rows[-1], flush=True)
-    fwd, grad = rows
-    print(f"gradient / forward: run time {grad['run_s'] / fwd['run_s']:.2f}x, "
-          f"peak RSS {grad['peak_rss_gib']:.2f} / {fwd['peak_rss_gib']:.2f} GiB")
-    return rows
+    """Each kind in a fresh process, the kinds in turn ``--repeat`` times (the machine's
+    drift hits them alike); each kind's best run."""
+    best: dict[str, dict] = {}
+    for _ in range(args.repeat):
+        for kind in KINDS:
+            cmd = [sys.executable, __file__, "_measure", kind, "--dx", str(args.dx),
+                   "--duration", str(args.duration)]
+            done = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ))
+            if done.returncode != 0:
+                sys.exit(f"{kind} failed:\n{done.stderr[-3000:]}")
+            row = json.loads(done.stdout.strip().splitlines()[-1])
+            print(row, flush=True)
+            if kind not in best or row["run_s"] < best[kind]["run_s"]:
+                best[kind] = row
+    fwd = best["forward"]
+    for kind in KINDS[1:]:
+        g = best[kind]
+        g["ratio_to_forward"] = round(g["run_s"] / fwd["run_s"], 2)
+        print(f"{kind} / forward: run time {g['ratio_to_forward']:.2f}x, "
+              f"peak RSS {g['peak_rss_gib']:.2f} / {fwd['peak_rss_gib']:.2f} GiB")
+    return [best[k] for k in KINDS]
 
 
 def fit_part(args) -> list[dict]:
@@ -163,7 +179,8 @@ def main() -> None:
     p.add_argument("part", choices=["gradient", "fit", "_measure"])
     p.add_argument("kind", nargs="?", default=None, help=argparse.SUPPRESS)
     p.add_argument("--dx", type=float, default=0.02)
-    p.add_argument("--duration", type=float, default=10.0)
+    p.add_argument("--duration", type=float, default=2.0)
+    p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--window", type=float, nargs=2, default=[0.0, 5.0])
     p.add_argument("--iterations", type=int, default=6)
     p.add_argument("--learning-rate", type=float, default=0.3)

@@ -140,3 +140,24 @@ def test_cli_rejects_an_unknown_builder_before_compute(tmp_path):
     assert proc.stderr.strip().splitlines() == [
         "jaxslosh: error: JAXSLOSH_NEIGHBORS='octree': allowed values are 'cells', 'jax-md'"]
     assert not (tmp_path / "results.h5").exists()
+
+
+def test_a_run_with_the_jax_md_builder_equals_the_cells_run(tmp_path, monkeypatch):
+    """The accelerator path (jax-md's cell list, all inside the jitted step, no host callback)
+    gives the run of the default CPU path: a resonant surge from rest (0.3 s, dx = 0.025,
+    float64; the lists are rebuilt 4 times), probe series to 1e-12 m and the 2 kPa sensor to
+    1e-6 Pa (measured 2e-16 m and 2e-10 Pa: the two builders order a row's pairs
+    differently, so the sums differ by float64 round-off)."""
+    from jaxslosh.studies.run import run
+
+    scene = make_scene(surge={"amplitude": 0.01, "frequency_ratio": 1.0, "start": "rest"},
+                       sensors={"positions": [[0.0, 0.1]]}, run={"duration": 0.3})
+    results = {}
+    for builder in BUILDERS:
+        monkeypatch.setenv("JAXSLOSH_NEIGHBORS", builder)
+        results[builder] = run(scene, tmp_path / builder, progress=False, plot=False)
+    cells, md = results["cells"], results["jax-md"]
+    assert np.sum(cells.health["rebuilds"]) > 0 and np.sum(md.health["rebuilds"]) > 0
+    np.testing.assert_allclose(md.elevation, cells.elevation, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(md.pressure, cells.pressure, rtol=0, atol=1e-6)   # Pa
+    assert np.max(np.abs(cells.elevation)) > 1e-3     # the tank has sloshed (not still water)

@@ -336,20 +336,29 @@ class Simulation:
         return state, nbrs, rows
 
     def gradient_series(self, inputs: CaseInputs, state: SPHState, nbrs, n_outputs: int,
-                        measure, segment_outputs: int | None = None):
+                        measure, segment_outputs: int | None = None,
+                        remat_steps: bool = True):
         """Gradient mode (module docstring): ``measure(inputs, state)`` after each of
         ``n_outputs`` intervals, differentiable in ``inputs``: (state, nbrs, rows) with
         rows = {"measure": (n_outputs, ...), "health/<name>": (n_outputs,), "left_domain"}.
         With ``segment_outputs`` the derivative is truncated every that many outputs (the
-        state at a segment's start is held constant in the derivative; values unchanged)."""
+        state at a segment's start is held constant in the derivative; values unchanged).
+
+        ``remat_steps`` (static, default True): the backward pass recomputes each step from
+        its carry as well as each interval, instead of keeping the step's pair-sized
+        intermediates (tens of (Nf, K) arrays per step) stacked over the interval's steps.
+        Measured at dx = 0.02 (2 s window, benchmarks/calibration.py gradient): peak memory
+        2.85 -> 1.18 GiB and the same or less time (the stacking's copies and the reads
+        back were half of the backward pass). Values and gradients are the same."""
         seg = n_outputs if not segment_outputs else min(int(segment_outputs), n_outputs)
         n_segments = -(-n_outputs // seg)
         steps = self.system.steps_per_output
+        step = jax.checkpoint(self.step, prevent_cse=False) if remat_steps else self.step
 
         def interval(carry, _):
             def body(c, _):
                 s, nb, count = c
-                s, nb, rebuilt = self.step(inputs, s, nb)
+                s, nb, rebuilt = step(inputs, s, nb)
                 return (s, nb, count + rebuilt.astype(jnp.int32)), None
 
             s, nb = carry

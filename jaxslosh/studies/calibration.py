@@ -209,13 +209,14 @@ def misfit_of(times, series, t_rec, eta_rec):
 
 
 def sph_series_fn(sim, names: tuple[str, ...], n_outputs: int, probe: int,
-                  segment_outputs: int | None = None):
+                  segment_outputs: int | None = None, remat_steps: bool = True):
     """The probe series of an SPH simulation as a function of parameter values:
     ``series(values (K,), nbrs) -> (elevation (n_outputs + 1,) in m at t = 0, dt_out, ...,
     info)``, differentiable in ``values``; ``nbrs`` is a neighbour list of the initial
     positions. The engine's gradient mode
     (:meth:`jaxslosh.engine.program.Simulation.gradient_series`): checkpointed per output
-    interval, truncated every ``segment_outputs`` outputs (module docstring). ``info`` holds
+    interval (and per step with ``remat_steps``), truncated every ``segment_outputs`` outputs
+    (module docstring). ``info`` holds
     the list's overflow flag and the health rows of every output
     (:mod:`jaxslosh.engine.health`), for the same stops as a forward run."""
     start = case_inputs(sim.scene, sim.system)
@@ -238,7 +239,7 @@ def sph_series_fn(sim, names: tuple[str, ...], n_outputs: int, probe: int,
         inputs = sim.settled(inputs, nbrs0)        # numerics.settle (a constant in the gradient)
         state0 = sim.init(inputs, nbrs0)
         _, nbrs, rows = sim.gradient_series(inputs, state0, nbrs0, n_outputs, measure,
-                                            segment_outputs)
+                                            segment_outputs, remat_steps)
         elevation = jnp.concatenate([measure(inputs, state0)[None], rows.pop("measure")])
         return elevation, dict(overflow=nbrs.did_buffer_overflow, health=rows)
 
