@@ -14,6 +14,16 @@ tiers reach.
         calibrated viscosity at --check-dx too (same alpha, and the alpha that keeps the
         artificial kinematic viscosity nu = alpha h c0 / 8 of the calibrated run).
 
+    python benchmarks/calibration.py transfer [--param damping.breadth=0.2]
+                                              [--set numerics.laminar_viscosity=true ...]
+                                              [--dx 0.02] [--window 0 5] [--iterations 6]
+                                              [--check-dx 0.04 0.01] [--json]
+        calibrates one physical parameter (default the tank breadth b of the boundary-layer
+        damping, PHYSICS_NOTES s.3: the Faltinsen tank's breadth is not in the record) on the
+        window at --dx with alpha held at the scene's value, then runs the start and the
+        calibrated value, without refitting, at each --check-dx: RMS error and correlation
+        on the window and on the held-out rest of the record (to 9.9 s) (issue 20, item 3).
+
 Runs go to runs/bench_calibration/. ``--json`` writes docs/calibration_<part>.json.
 """
 
@@ -159,6 +169,40 @@ def fit_part(args) -> list[dict]:
     return rows
 
 
+def transfer_part(args) -> list[dict]:
+    from jaxslosh.output.records import compare, load_record, resolve_record
+    from jaxslosh.scene import parse_override
+    from jaxslosh.studies.calibration import calibrate, parse_param
+    from jaxslosh.studies.run import run
+
+    window = tuple(args.window)
+    name, _ = parse_param(args.param)
+    overrides = dict(parse_override(o) for o in args.set)
+    base = jaxslosh.load_scene(CONFIG, {**overrides, "numerics.dx": args.dx})
+    t0 = time.perf_counter()
+    res = calibrate(base, params=[args.param], window=window, iterations=args.iterations,
+                    learning_rate=args.learning_rate, out=OUT / f"transfer_dx{args.dx:g}")
+    rows = _rows(f"SPH dx {args.dx:g}", name, res, time.perf_counter() - t0)
+    for dx in args.check_dx:
+        for label, value in (("start", res.start[name]), ("calibrated", res.calibrated[name])):
+            scene = jaxslosh.load_scene(CONFIG, {**overrides, "numerics.dx": dx, name: value})
+            t_rec, eta_rec = load_record(resolve_record(scene.record.file, scene.source))
+            t0 = time.perf_counter()
+            r = run(scene, OUT / f"transfer_check_dx{dx:g}_{label}", progress=False,
+                    plot=False)
+            w = time.perf_counter() - t0
+            fit = compare(r.probe_time, r.elevation[:, 0], t_rec, eta_rec, *window)
+            held = compare(r.probe_time, r.elevation[:, 0], t_rec, eta_rec, window[1], 9.9)
+            whole = compare(r.probe_time, r.elevation[:, 0], t_rec, eta_rec, 0.0, 9.9)
+            rows.append(dict(model=f"SPH dx {dx:g} ({label}, not refitted)", param=name,
+                             start=res.start[name], calibrated=round(value, 6),
+                             fit_rms_m=fit["rms"], fit_r=fit["correlation"],
+                             holdout_rms_m=held["rms"], holdout_r=held["correlation"],
+                             whole_rms_m=whole["rms"], wall_s=round(w, 1)))
+            print(rows[-1], flush=True)
+    return rows
+
+
 def _rows(label, name, res, wall) -> list[dict]:
     out = []
     for when in ("before", "after"):
@@ -176,7 +220,7 @@ def _rows(label, name, res, wall) -> list[dict]:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("part", choices=["gradient", "fit", "_measure"])
+    p.add_argument("part", choices=["gradient", "fit", "transfer", "_measure"])
     p.add_argument("kind", nargs="?", default=None, help=argparse.SUPPRESS)
     p.add_argument("--dx", type=float, default=0.02)
     p.add_argument("--duration", type=float, default=2.0)
@@ -184,13 +228,24 @@ def main() -> None:
     p.add_argument("--window", type=float, nargs=2, default=[0.0, 5.0])
     p.add_argument("--iterations", type=int, default=6)
     p.add_argument("--learning-rate", type=float, default=0.3)
-    p.add_argument("--check-dx", type=float, default=0.01, help="0 to skip")
+    p.add_argument("--check-dx", type=float, nargs="+", default=None,
+                   help="fit: one dx (default 0.01; 0 to skip); transfer: the dx values "
+                        "(default 0.04 0.01)")
+    p.add_argument("--param", default="damping.breadth=0.2", help="transfer: the parameter "
+                   "(name or name=start)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="transfer: scene overrides (repeatable)")
     p.add_argument("--json", action="store_true")
     args = p.parse_args()
     if args.part == "_measure":
         print(json.dumps(_measure(args.kind, args.dx, args.duration)))
         return
-    rows = gradient_part(args) if args.part == "gradient" else fit_part(args)
+    if args.part == "transfer":
+        args.check_dx = args.check_dx or [0.04, 0.01]
+        rows = transfer_part(args)
+    else:
+        args.check_dx = (args.check_dx or [0.01])[0]
+        rows = gradient_part(args) if args.part == "gradient" else fit_part(args)
     report(rows, Path("docs") / f"calibration_{args.part}.json" if args.json else None)
 
 

@@ -23,8 +23,9 @@
         and plot_exceedance(DIR) where it has ensemble statistics)
     jaxslosh stats DIR [--t-start S]
         jaxslosh.studies.statistics.ensemble_statistics(DIR, t_start=S)   (writes statistics/)
-    jaxslosh impacts DIR --threshold PA [--separation S] [--sensor K]
-        jaxslosh.studies.impacts.run_impacts(DIR, threshold=PA, separation=S, sensor=K)
+    jaxslosh impacts DIR [--threshold PA] [--separation S] [--sensor K]
+        jaxslosh.studies.impacts.run_impacts(DIR, threshold=PA, separation=S, sensor=K), and
+        compare_with_record(DIR) with the defaults, where the scene has a [pressure_record]
     jaxslosh docs [--out FILE] [--check]
         jaxslosh.scene.write_reference(FILE)          (the scene-key reference page)
     jaxslosh chart speed-accuracy [--out DIR] [--dx ...] [--small-dx ...] [--reference CONFIG]
@@ -128,10 +129,12 @@ def build_parser() -> argparse.ArgumentParser:
     im = sub.add_parser("impacts", help="impact metrics of a run's wall-pressure sensor "
                         "(arrival, peak, time above half the peak, impulse, plateau)")
     im.add_argument("run_dir")
-    im.add_argument("--threshold", type=float, required=True,
-                    help="pressure (Pa) above which a local maximum is an impact")
-    im.add_argument("--separation", type=float, default=0.5,
-                    help="least time (s) between two impacts (default 0.5)")
+    im.add_argument("--threshold", type=float, default=None,
+                    help="pressure (Pa) above which a local maximum is an impact (default: "
+                         "the scene's pressure_record.threshold)")
+    im.add_argument("--separation", type=float, default=None,
+                    help="least time (s) between two impacts (default: the scene's "
+                         "pressure_record.separation, else 0.5)")
     im.add_argument("--sensor", type=int, default=0, help="sensor index (default 0)")
     ca = sub.add_parser("calibrate", help="fit continuous parameters to a probe record by "
                         "gradient descent through the run; writes DIR/calibration.h5")
@@ -297,13 +300,22 @@ def _stats(args) -> int:
 
 
 def _impacts(args) -> int:
-    from jaxslosh.studies.impacts import run_impacts
+    from jaxslosh.studies.impacts import compare_with_record, run_impacts
 
     try:
-        impacts, swing = run_impacts(args.run_dir, args.threshold, args.separation,
-                                     args.sensor)
+        record = _pressure_record_of(args.run_dir)
+        if args.threshold is None and record is None:
+            return _fail("impacts: give --threshold PA (the run's scene has no "
+                         "[pressure_record] table to take it from)", 2)
+        threshold = record.threshold if args.threshold is None else args.threshold
+        separation = args.separation or (record.separation if record else 0.5)
+        impacts, swing = run_impacts(args.run_dir, threshold, separation, args.sensor)
+        comparison = (compare_with_record(args.run_dir) if record is not None
+                      and args.threshold is None and args.separation is None
+                      and args.sensor == record.sensor else None)
     except ValueError as exc:
         return _fail(str(exc), 2)
+    args.threshold = threshold
     if not impacts:
         print(f"sensor {args.sensor}: no impact above {args.threshold:g} Pa; largest pressure "
               f"{swing:.1f} Pa")
@@ -314,7 +326,33 @@ def _impacts(args) -> int:
     for imp in impacts:
         print(f"  {imp.arrival:11.4f} {imp.peak:11.1f} {1e3 * imp.duration_above_half:16.1f} "
               f"{imp.impulse:15.3f} {imp.plateau:13.1f}")
+    if comparison is not None:
+        _print_comparison(comparison)
     return 0
+
+
+def _pressure_record_of(run_dir):
+    """The [pressure_record] of a run's scene (None if it has none)."""
+    from jaxslosh.output.results import SweepResults, load_results
+    from jaxslosh.scene import scene_from_toml
+
+    res = load_results(run_dir)
+    if isinstance(res, SweepResults):
+        raise ValueError(f"{run_dir}: a sweep; give one case's run directory")
+    return scene_from_toml(res.attrs["config_toml"]).pressure_record
+
+
+def _print_comparison(c) -> None:
+    print(f"against {c.record.path.name} (the scene's [pressure_record]): pre-impact swing "
+          f"{c.swing[0]:.1f} Pa simulated, {c.swing[1]:.1f} Pa measured; block-mean RMS "
+          f"difference {c.block_mean_rms:.1f} Pa")
+    print("  impact  arrival sim / rec (s)  error (s)  peak sim (Pa)  band mean +- sd (Pa)  "
+          "in band  plateau sim / rec (Pa)")
+    for r in c.rows:
+        print(f"  {r['impact']:6d}  {r['arrival_s']:9.4f} / {r['measured_arrival_s']:7.4f}  "
+              f"{r['arrival_error_s']:+9.4f}  {r['peak_pa']:13.1f}  {r['band_mean_pa']:9.1f} +- "
+              f"{r['band_sd_pa']:7.1f}  {'yes' if r['peak_in_band'] else 'no':>7}  "
+              f"{r['plateau_pa']:9.1f} / {r['measured_plateau_pa']:7.1f}")
 
 
 def _scene(args):

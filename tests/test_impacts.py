@@ -135,3 +135,58 @@ def test_impacts_from_the_command_line(tmp_path):
     bad = subprocess.run([*cmd, "--threshold", "1000", "--sensor", "3"], capture_output=True,
                          text=True, timeout=120)
     assert bad.returncode == 2 and "sensor 3" in bad.stderr
+
+
+def test_a_run_against_its_own_pressure_record(tmp_path):
+    """[pressure_record]: a record made of a run's own sensor blocks (written in mbar, with a
+    column to ignore, as the SPHERIC file is laid out) compares with the same run as equal:
+    the same impact at the same time (error 0), the same peak (1e-6 relative: the file's
+    digits), inside a band centred on it, block-mean RMS ~ 0, the same swing. A band of the
+    wrong length, an unknown column and a sensor that does not exist are rejected before any
+    compute; `jaxslosh impacts DIR` prints the comparison and `jaxslosh plot DIR` draws it."""
+    import subprocess
+    import sys
+
+    import jaxslosh
+    from helpers import make_scene_dict
+    from jaxslosh.output.plot import plot_results
+    from jaxslosh.scene import SceneError, scene_from_dict
+    from jaxslosh.studies.impacts import compare_with_record, run_blocks
+
+    sections = dict(surge={"amplitude": 0.01, "frequency_ratio": 1.0, "start": "rest"},
+                    sensors={"positions": [[0.0, 0.25]]},
+                    run={"duration": 0.3, "output_interval": 0.002})
+    first = jaxslosh.run(make_scene(**sections), out=tmp_path / "a", progress=False,
+                         plot=False)
+    t, peak, mean = run_blocks(first, 0)
+    record = tmp_path / "record.txt"
+    rows = "\n".join(f"{a:.6f}\t{m / 100:.9e}\t0\t{p / 100:.9e}" for a, m, p in
+                     zip(t, mean, peak, strict=True))
+    record.write_text("time\tmean\tangle\tmax\n" + rows + "\n")
+    threshold = 0.5 * (peak.max() + np.median(peak))
+    table = {"file": str(record), "columns": ["t", "mean", "", "max"], "unit": "mbar",
+             "threshold": float(threshold), "separation": 1.0,
+             "band_mean": [float(peak.max())], "band_sd": [1.0]}
+    data = make_scene_dict(**sections, pressure_record=table)
+    run_dir = tmp_path / "b"
+    jaxslosh.run(scene_from_dict(data), out=run_dir, progress=False, plot=False)
+    c = compare_with_record(run_dir)
+    assert len(c.rows) == 1 and len(c.simulated) == 1
+    row = c.rows[0]
+    assert row["arrival_error_s"] == 0.0
+    np.testing.assert_allclose(row["peak_pa"], row["measured_peak_pa"], rtol=1e-6)
+    assert row["peak_in_band"]
+    assert c.block_mean_rms < 1e-4 * np.abs(mean).max()
+    np.testing.assert_allclose(c.swing[0], c.swing[1], rtol=1e-6)
+    png, _ = plot_results(run_dir)
+    assert png.is_file()
+    out = subprocess.run([sys.executable, "-m", "jaxslosh", "impacts", str(run_dir)],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "record.txt (the scene's [pressure_record])" in out.stdout and " yes " in out.stdout
+    for key, value, message in (("band_sd", [1.0, 2.0], "one value per band_mean"),
+                                ("columns", ["t", "max", "peak"], "unknown column names"),
+                                ("sensor", 1, "must index one of the 1 sensors")):
+        bad = make_scene_dict(**sections, pressure_record={**table, key: value})
+        with pytest.raises(SceneError, match=f"pressure_record.{key}: .*{message}"):
+            scene_from_dict(bad)

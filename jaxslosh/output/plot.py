@@ -1,5 +1,6 @@
 """Plots of a run: probe elevation (against a measured record, with RMS error and correlation
-in the legend) and sensor pressures. Written as PNG next to results.h5."""
+in the legend), sensor pressures and, where the scene has a [pressure_record], its impacts
+against the measured ones and their repeated-run band. Written as PNG next to results.h5."""
 
 from __future__ import annotations
 
@@ -39,7 +40,8 @@ def plot_results(run_dir: str | Path, record: str | None = None, out: str | Path
     run_dir = res.path.parent
     rec = record_of(res, record)
     metrics = None
-    n_panels = 2 if res.pressure.shape[1] else 1
+    impacts = _impact_comparison(res)
+    n_panels = (2 if res.pressure.shape[1] else 1) + (impacts is not None)
     fig, axes = plt.subplots(n_panels, 1, figsize=(10, 3.6 * n_panels), sharex=True,
                              squeeze=False)
     ax = axes[0, 0]
@@ -58,19 +60,61 @@ def plot_results(run_dir: str | Path, record: str | None = None, out: str | Path
     ax.set_title(f"{res.attrs.get('name', '')}: dx = {_spacing(res)}, "
                  f"{res.attrs.get('n_fluid', '?')} fluid particles, status {res.status[:40]}")
     ax.legend(loc="upper left", fontsize=8)
-    if n_panels == 2:
+    if res.pressure.shape[1]:
         ax2 = axes[1, 0]
         for s, (x, z) in enumerate(res.sensor_position):
             ax2.plot(res.sensor_time, res.pressure[:, s] / 1000.0, lw=1.0,
                      label=f"sensor ({x:g}, {z:g}) m")
         ax2.set_ylabel("pressure (kPa)")
         ax2.legend(loc="upper left", fontsize=8)
+    if impacts is not None:
+        _impact_panel(axes[-1, 0], res, impacts)    # numbers: jaxslosh impacts DIR
     axes[-1, 0].set_xlabel("time (s)")
     fig.tight_layout()
     png = Path(out) if out else run_dir / "probes.png"
     fig.savefig(png, dpi=110)
     plt.close(fig)
     return png, metrics
+
+
+def _impact_comparison(res):
+    """The run against its scene's [pressure_record] (None where the scene has none)."""
+    scene = tomllib.loads(res.attrs["config_toml"])
+    if "pressure_record" not in scene or not res.pressure.shape[1]:
+        return None
+    from jaxslosh.studies.impacts import compare_with_record
+
+    return compare_with_record(res.path.parent)
+
+
+def _impact_panel(ax, res, c) -> None:
+    """Block maxima of the record and of the run's sensor, and each impact's repeated-run band
+    (mean +- one standard deviation) at the measured arrival; mbar."""
+    from jaxslosh.studies.impacts import run_blocks
+
+    k = int(tomllib.loads(res.attrs["config_toml"])["pressure_record"].get("sensor", 0))
+    t, peak, _ = run_blocks(res, k)
+    rec = c.record
+    span = (rec.time >= t[0]) & (rec.time <= t[-1])
+    ax.plot(rec.time[span], rec.block_max[span] / 100.0, color="0.35", lw=0.7,
+            label=f"record {rec.path.name} (block max)")
+    x, z = res.sensor_position[k]
+    ax.plot(t, peak / 100.0, lw=0.9, color="C3",
+            label=f"jaxslosh, sensor ({x:g}, {z:g}) m (block max)")
+    rows = [r for r in c.rows if np.isfinite(r["band_mean_pa"])]
+    if rows:
+        ax.errorbar([r["measured_arrival_s"] for r in rows],
+                    [r["band_mean_pa"] / 100.0 for r in rows],
+                    yerr=[r["band_sd_pa"] / 100.0 for r in rows], fmt="s", color="C0", ms=5,
+                    capsize=4, label="repeated runs: peak mean +- sd")
+    inside = sum(r["peak_in_band"] for r in rows)
+    errors = [abs(r["arrival_error_s"]) for r in c.rows if np.isfinite(r["arrival_error_s"])]
+    ax.set_title(f"impacts: {len(c.simulated)} simulated, {len(c.rows)} measured; peaks in "
+                 f"band {inside} / {len(rows)}; largest arrival error "
+                 f"{max(errors) if errors else float('nan'):.3f} s; swing "
+                 f"{c.swing[0] / 100:.1f} / {c.swing[1] / 100:.1f} mbar", fontsize=9)
+    ax.set_ylabel("pressure (mbar)")
+    ax.legend(loc="upper left", fontsize=8)
 
 
 def _spacing(res) -> str:

@@ -1,7 +1,9 @@
-"""Measured probe records (CSV of time and elevation) and the error metrics against them."""
+"""Measured records to compare runs with: probe elevation (CSV of time and elevation) and the
+error metrics against it; wall pressure (a table of block maxima and means of one sensor)."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
@@ -10,7 +12,7 @@ import numpy as np
 from jaxslosh.errors import JaxsloshError
 
 __all__ = ["RecordError", "numeric_rows", "load_record", "resolve_record", "check_record",
-           "compare"]
+           "compare", "PressureSeries", "load_pressure_record"]
 
 
 class RecordError(JaxsloshError, ValueError):
@@ -73,17 +75,50 @@ def load_record(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     return t, eta
 
 
+@dataclass(frozen=True)
+class PressureSeries:
+    """A measured wall-pressure record in SI units: ``time`` (T,) s, ``block_max`` (T,) Pa,
+    ``block_mean`` (T,) Pa or None where the record has no mean column; ``path`` its file."""
+
+    path: Path
+    time: np.ndarray
+    block_max: np.ndarray
+    block_mean: np.ndarray | None
+
+
+def load_pressure_record(path: str | Path, columns: tuple[str, ...], unit: str = "Pa"
+                         ) -> PressureSeries:
+    """The record of a ``[pressure_record]`` table (jaxslosh.scene.PressureRecord): a table
+    with one column per name in ``columns`` ("t", "max", "mean", "" to ignore), pressures in
+    ``unit`` (Pa, kPa, mbar or bar) converted to Pa. Times must increase."""
+    from jaxslosh.scene import PRESSURE_UNITS
+
+    data, lines = numeric_rows(path, len(columns), RecordError, 2, "pressure record")
+    t = data[:, columns.index("t")]
+    bad = np.nonzero(np.diff(t) <= 0)[0]
+    if bad.size:
+        raise RecordError(f"{path}:{lines[bad[0] + 1]}: times must increase "
+                          f"({t[bad[0]]:g} then {t[bad[0] + 1]:g} s)")
+    scale = PRESSURE_UNITS[unit]
+    mean = data[:, columns.index("mean")] * scale if "mean" in columns else None
+    return PressureSeries(Path(path), t, data[:, columns.index("max")] * scale, mean)
+
+
 def check_record(scene) -> None:
-    """Find and parse the scene's [record] file, if it has one, before any compute; a
-    missing or malformed file raises :class:`RecordError` naming record.file."""
-    if scene.record is None:
-        return
-    try:
-        load_record(resolve_record(scene.record.file, scene.source))
-    except RecordError as exc:
-        msg = str(exc)
-        raise RecordError(msg if msg.startswith("record.file") else f"record.file: {msg}"
-                          ) from None
+    """Find and parse the scene's [record] and [pressure_record] files, where it has them,
+    before any compute; a missing or malformed file raises :class:`RecordError` naming
+    record.file or pressure_record.file."""
+    for key, load in (("record", lambda r: load_record(resolve_record(r.file, scene.source))),
+                      ("pressure_record", lambda r: load_pressure_record(
+                          resolve_record(r.file, scene.source), r.columns, r.unit))):
+        table = getattr(scene, key)
+        if table is None:
+            continue
+        try:
+            load(table)
+        except RecordError as exc:
+            msg = str(exc).removeprefix("record.file: ")
+            raise RecordError(f"{key}.file: {msg}") from None
 
 
 def compare(t_model, eta_model, t_record, eta_record, t_start: float = 0.0,

@@ -46,6 +46,8 @@ __all__ = [
     "Initial",
     "Damping",
     "Record",
+    "PressureRecord",
+    "PRESSURE_UNITS",
     "Modal",
     "RunControl",
     "Sweep",
@@ -356,6 +358,36 @@ class Record:
                              "(default: end of record)", unit="s", lo=0)
 
 
+PRESSURE_UNITS = {"Pa": 1.0, "kPa": 1000.0, "mbar": 100.0, "bar": 1.0e5}
+
+
+@dataclass(frozen=True)
+class PressureRecord:
+    """A measured wall-pressure record of one sensor, with the scatter of repeated runs where
+    it is known, to compare impacts against (``jaxslosh plot`` and ``jaxslosh impacts``;
+    :mod:`jaxslosh.studies.impacts`). For a like-for-like comparison with a record of block
+    means and block maxima, set run.output_interval to the block length and keep
+    sensors.peak_every_step: each output interval's every-step mean and maximum are then the
+    simulation's blocks."""
+
+    file: str = _f("str", "", doc="table of the record (CSV, ';' or whitespace); a bare name "
+                   "is looked up beside the scene, then in the package data")
+    columns: tuple[str, ...] = _f("strs", ["t", "max"], doc='name of each column: "t" (s), '
+                                  '"max" (block maximum), "mean" (block mean), "" (ignored)')
+    unit: str = _f("str", "Pa", doc="unit of the pressure columns",
+                   choices=tuple(PRESSURE_UNITS))
+    sensor: int = _f("int", 0, doc="index of the sensor in [sensors] positions the record "
+                     "belongs to", lo=0)
+    threshold: float | None = _f("float", None, doc="an impact is where the block maximum "
+                                 "rises above this (required)", unit="Pa", lo=0, lo_open=True)
+    separation: float = _f("float", 0.5, doc="least time between two impacts", unit="s",
+                           lo=0, lo_open=True)
+    band_mean: tuple[float, ...] = _f("floats", [], doc="mean peak of each impact over "
+                                      "repeated runs (empty: unknown)", unit="Pa")
+    band_sd: tuple[float, ...] = _f("floats", [], doc="standard deviation of each impact's "
+                                    "peak over the repeated runs", unit="Pa")
+
+
 @dataclass(frozen=True)
 class Modal:
     """Linear modal theory (PHYSICS_NOTES s.2): model = "linear" | "second_order" | "auto"."""
@@ -460,6 +492,7 @@ class Scene:
     initial: Initial | None = None
     damping: Damping | None = None
     record: Record | None = None
+    pressure_record: PressureRecord | None = None
     modal: Modal | None = None
     sweep: Sweep | None = None
     source: str | None = None  # path of the TOML file the scene came from, if any
@@ -559,6 +592,7 @@ _SECTIONS: dict[str, type] = {
     "initial": Initial,
     "damping": Damping,
     "record": Record,
+    "pressure_record": PressureRecord,
     "modal": Modal,
     "run": RunControl,
 }
@@ -970,6 +1004,31 @@ def _check_probes_and_sensors(s: Scene) -> None:
         if s.record.probe >= len(s.probes.x):
             raise _fail("record.probe", f"must index one of the {len(s.probes.x)} probes "
                         f"(got {s.record.probe})")
+    pr = s.pressure_record
+    if pr is not None:
+        for key in ("file", "threshold"):
+            if not getattr(pr, key):
+                raise _fail(f"pressure_record.{key}", "is required in a [pressure_record] "
+                            "table")
+        if pr.sensor >= len(s.sensors.positions):
+            raise _fail("pressure_record.sensor", f"must index one of the "
+                        f"{len(s.sensors.positions)} sensors in [sensors] positions "
+                        f"(got {pr.sensor})")
+        unknown = sorted(set(pr.columns) - {"t", "max", "mean", ""})
+        if unknown:
+            raise _fail("pressure_record.columns", f"unknown column names {unknown}: allowed "
+                        '"t", "max", "mean" and "" (a column to ignore)')
+        for name in ("t", "max"):
+            if pr.columns.count(name) != 1:
+                raise _fail("pressure_record.columns", f'needs exactly one "{name}" column '
+                            f"(got {list(pr.columns)})")
+        if pr.columns.count("mean") > 1:
+            raise _fail("pressure_record.columns", 'at most one "mean" column')
+        if len(pr.band_mean) != len(pr.band_sd):
+            raise _fail("pressure_record.band_sd", f"needs one value per band_mean value "
+                        f"({len(pr.band_mean)}; got {len(pr.band_sd)})")
+        if any(v < 0 for v in pr.band_sd):
+            raise _fail("pressure_record.band_sd", f"must be >= 0 (got {list(pr.band_sd)})")
 
 
 def _check_output(s: Scene) -> None:

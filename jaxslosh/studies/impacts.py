@@ -30,7 +30,8 @@ import numpy as np
 from jaxslosh.output.records import compare
 
 __all__ = ["Impact", "block_series", "find_impacts", "impact_metrics", "pre_impact_swing",
-           "series_rms", "run_impacts"]
+           "series_rms", "run_blocks", "run_impacts", "ImpactComparison",
+           "compare_with_record"]
 
 
 @dataclass(frozen=True)
@@ -127,11 +128,7 @@ def series_rms(t, p, t_ref, p_ref, window: tuple[float, float] | None = None) ->
     return out["rms"]
 
 
-def run_impacts(run_dir, threshold: float, separation: float = 0.5, sensor: int = 0
-                ) -> tuple[list[Impact], float]:
-    """(impacts, pre-impact swing in Pa) of sensor ``sensor`` of a run's results.h5: from the
-    every-step peaks of each output interval where the run kept them (sensors/peak_pressure,
-    the block max), else from the readings at the output times. ``jaxslosh impacts DIR``."""
+def _run_of(run_dir):
     from jaxslosh.output.results import SweepResults, load_results
 
     res = load_results(run_dir)
@@ -139,9 +136,87 @@ def run_impacts(run_dir, threshold: float, separation: float = 0.5, sensor: int 
         raise ValueError(f"{run_dir}: a sweep; give one case's run directory")
     if res.pressure.shape[1] == 0:
         raise ValueError(f"{run_dir}: the run has no pressure sensors")
+    return res
+
+
+def run_blocks(res, sensor: int = 0):
+    """(t, block max, block mean) in s and Pa of sensor ``sensor`` of a run's
+    :class:`~jaxslosh.output.results.Results`: the every-step maximum and mean of each output
+    interval where the run kept them (sensors/peak_pressure, sensors/mean_pressure), else the
+    readings at the output times for both."""
     if not 0 <= sensor < res.pressure.shape[1]:
         raise ValueError(f"sensor {sensor}: the run has sensors 0 to {res.pressure.shape[1] - 1}")
-    series = res.peak_pressure if res.peak_pressure is not None else res.pressure
-    t, p = res.sensor_time, series[:, sensor]
-    return (impact_metrics(t, p, threshold, separation),
-            pre_impact_swing(t, p, threshold, separation))
+    peak = res.peak_pressure if res.peak_pressure is not None else res.pressure
+    mean = res.mean_pressure if res.mean_pressure is not None else res.pressure
+    return res.sensor_time, peak[:, sensor], mean[:, sensor]
+
+
+def run_impacts(run_dir, threshold: float, separation: float = 0.5, sensor: int = 0
+                ) -> tuple[list[Impact], float]:
+    """(impacts, pre-impact swing in Pa) of sensor ``sensor`` of a run's results.h5: impacts
+    from the block maxima and the swing from the block means (:func:`run_blocks`).
+    ``jaxslosh impacts DIR --threshold PA``."""
+    t, peak, mean = run_blocks(_run_of(run_dir), sensor)
+    return (impact_metrics(t, peak, threshold, separation),
+            pre_impact_swing(t, mean, threshold, separation))
+
+
+@dataclass(frozen=True)
+class ImpactComparison:
+    """A run's impacts against its scene's [pressure_record] (SI units). ``rows``: one dict
+    per measured impact k: measured arrival / peak / plateau, the band (mean, sd; NaN where
+    the record gives none), the nearest simulated impact within ``separation`` (NaN where
+    none): its arrival, peak, plateau, arrival error, whether the peak is inside mean +- sd,
+    plateau error (relative). ``swing``: (simulated, measured) pre-impact swing (Pa);
+    ``block_mean_rms``: RMS (Pa) of the block-mean difference over the run's span (NaN
+    without a mean column); ``record``: the PressureSeries."""
+
+    rows: list[dict]
+    swing: tuple[float, float]
+    block_mean_rms: float
+    record: object
+    simulated: list[Impact]
+
+
+def compare_with_record(run_dir) -> ImpactComparison:
+    """The run's sensor of its scene's [pressure_record] against that record: the measured
+    and the simulated series are reduced alike (the run's output interval should equal the
+    record's block, e.g. 1 ms; :class:`jaxslosh.scene.PressureRecord`). Used by
+    ``jaxslosh impacts DIR`` and the impact panel of ``jaxslosh plot DIR``."""
+    from jaxslosh.output.records import load_pressure_record, resolve_record
+    from jaxslosh.scene import scene_from_toml
+
+    res = _run_of(run_dir)
+    source = res.attrs.get("scene_source") or None
+    scene = scene_from_toml(res.attrs["config_toml"], source)
+    pr = scene.pressure_record
+    if pr is None:
+        raise ValueError(f"{run_dir}: the run's scene has no [pressure_record] table")
+    rec = load_pressure_record(resolve_record(pr.file, source), pr.columns, pr.unit)
+    t, peak, mean = run_blocks(res, pr.sensor)
+    span = (rec.time >= t[0]) & (rec.time <= t[-1])
+    measured = impact_metrics(rec.time[span], rec.block_max[span], pr.threshold,
+                              pr.separation)
+    simulated = impact_metrics(t, peak, pr.threshold, pr.separation)
+    rows = []
+    for k, m in enumerate(measured):
+        near = [s for s in simulated if abs(s.arrival - m.arrival) <= pr.separation]
+        s = min(near, key=lambda s: abs(s.arrival - m.arrival)) if near else None
+        band = ((pr.band_mean[k], pr.band_sd[k]) if k < len(pr.band_mean)
+                else (np.nan, np.nan))
+        nan = float("nan")
+        rows.append(dict(
+            impact=k + 1, measured_arrival_s=m.arrival, measured_peak_pa=m.peak,
+            measured_plateau_pa=m.plateau, band_mean_pa=band[0], band_sd_pa=band[1],
+            arrival_s=s.arrival if s else nan, peak_pa=s.peak if s else nan,
+            plateau_pa=s.plateau if s else nan,
+            arrival_error_s=s.arrival - m.arrival if s else nan,
+            peak_in_band=bool(s and abs(s.peak - band[0]) <= band[1]),
+            plateau_error=(s.plateau / m.plateau - 1.0) if s and m.plateau else nan))
+    rec_mean = rec.block_mean if rec.block_mean is not None else rec.block_max
+    swing = (pre_impact_swing(t, mean, pr.threshold, pr.separation),
+             pre_impact_swing(rec.time[span], rec_mean[span], pr.threshold, pr.separation))
+    rms = (series_rms(t, mean, rec.time, rec.block_mean, (t[0], t[-1]))
+           if rec.block_mean is not None and span.sum() >= 2 else float("nan"))
+    return ImpactComparison(rows=rows, swing=swing, block_mean_rms=rms, record=rec,
+                            simulated=simulated)
