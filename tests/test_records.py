@@ -40,3 +40,37 @@ def test_metrics_on_known_series():
     assert m["correlation"] == pytest.approx(1.0, abs=1e-6)
     window = compare(t, model, t_rec, 0.05 * np.sin(2 * t_rec), t_start=5.0)
     assert window["t_start"] >= 5.0
+
+
+def test_shipped_spheric_pressure_record_in_pascal():
+    """The SPHERIC Test 10 file as configs/spheric_test10_lateral_water.toml reads it: 8,350
+    rows at 1 kHz, block max >= block mean in every block, converted from mbar (the data
+    README's first impact: 36.8 mbar = 3680 Pa block max at 2.374 s)."""
+    from jaxslosh.output.records import load_pressure_record
+
+    rec = load_pressure_record(resolve_record("spheric_test10_lateral_water_1kHz.txt"),
+                               ("t", "mean", "", "", "", "", "max"), "mbar")
+    assert rec.time.shape == (8350,) and np.allclose(np.diff(rec.time), 1e-3)
+    assert np.all(rec.block_max >= rec.block_mean - 1e-9)
+    first = (rec.time > 2.2) & (rec.time < 2.6)
+    k = np.argmax(rec.block_max[first])
+    assert rec.time[first][k] == pytest.approx(2.374)
+    assert rec.block_max[first][k] == pytest.approx(3683.4, abs=0.1)
+
+
+def test_malformed_pressure_record_names_the_line_and_the_key(tmp_path):
+    """Times that go back name the line; through a scene, check_record names
+    pressure_record.file (before any compute)."""
+    from helpers import make_scene
+    from jaxslosh.output.records import check_record, load_pressure_record
+
+    p = tmp_path / "p.txt"
+    p.write_text("t max\n0.0 1\n0.001 2\n0.0005 3\n")
+    with pytest.raises(RecordError, match=r"p.txt:4: times must increase"):
+        load_pressure_record(p, ("t", "max"), "kPa")
+    scene = make_scene(sensors={"positions": [[0.0, 0.1]]},
+                       pressure_record={"file": str(p), "threshold": 1000.0})
+    with pytest.raises(RecordError, match=r"^pressure_record.file: .*times must increase"):
+        check_record(scene)
+    p.write_text("t max\n0.0 1\n0.001 2\n")
+    assert load_pressure_record(p, ("t", "max"), "kPa").block_max.tolist() == [1000.0, 2000.0]
