@@ -96,11 +96,11 @@ def _impact_panel(ax, res, c) -> None:
     t, peak, _ = run_blocks(res, k)
     rec = c.record
     span = (rec.time >= t[0]) & (rec.time <= t[-1])
-    ax.plot(rec.time[span], rec.block_max[span] / 100.0, color="0.35", lw=0.7,
-            label=f"record {rec.path.name} (block max)")
     x, z = res.sensor_position[k]
     ax.plot(t, peak / 100.0, lw=0.9, color="C3",
             label=f"jaxslosh, sensor ({x:g}, {z:g}) m (block max)")
+    ax.plot(rec.time[span], rec.block_max[span] / 100.0, color="k", lw=0.7, alpha=0.8,
+            label=f"record {rec.path.name} (block max)")
     rows = [r for r in c.rows if np.isfinite(r["band_mean_pa"])]
     if rows:
         ax.errorbar([r["measured_arrival_s"] for r in rows],
