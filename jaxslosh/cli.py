@@ -300,27 +300,32 @@ def _stats(args) -> int:
 
 
 def _impacts(args) -> int:
-    from jaxslosh.studies.impacts import compare_with_record, run_impacts
+    from jaxslosh.studies.impacts import (
+        compare_with_record,
+        pressure_record_of,
+        run_impacts,
+        sensor_run,
+    )
 
     try:
-        record = _pressure_record_of(args.run_dir)
+        res = sensor_run(args.run_dir)
+        record = pressure_record_of(res)
         if args.threshold is None and record is None:
             return _fail("impacts: give --threshold PA (the run's scene has no "
                          "[pressure_record] table to take it from)", 2)
         threshold = record.threshold if args.threshold is None else args.threshold
         separation = args.separation or (record.separation if record else 0.5)
-        impacts, swing = run_impacts(args.run_dir, threshold, separation, args.sensor)
-        comparison = (compare_with_record(args.run_dir) if record is not None
+        impacts, swing = run_impacts(res, threshold, separation, args.sensor)
+        comparison = (compare_with_record(res) if record is not None
                       and args.threshold is None and args.separation is None
                       and args.sensor == record.sensor else None)
     except ValueError as exc:
         return _fail(str(exc), 2)
-    args.threshold = threshold
     if not impacts:
-        print(f"sensor {args.sensor}: no impact above {args.threshold:g} Pa; largest pressure "
+        print(f"sensor {args.sensor}: no impact above {threshold:g} Pa; largest pressure "
               f"{swing:.1f} Pa")
         return 0
-    print(f"sensor {args.sensor}: {len(impacts)} impacts above {args.threshold:g} Pa; "
+    print(f"sensor {args.sensor}: {len(impacts)} impacts above {threshold:g} Pa; "
           f"pre-impact swing {swing:.1f} Pa")
     print("  arrival (s)   peak (Pa)  above half (ms)  impulse (Pa s)  plateau (Pa)")
     for imp in impacts:
@@ -329,17 +334,6 @@ def _impacts(args) -> int:
     if comparison is not None:
         _print_comparison(comparison)
     return 0
-
-
-def _pressure_record_of(run_dir):
-    """The [pressure_record] of a run's scene (None if it has none)."""
-    from jaxslosh.output.results import SweepResults, load_results
-    from jaxslosh.scene import scene_from_toml
-
-    res = load_results(run_dir)
-    if isinstance(res, SweepResults):
-        raise ValueError(f"{run_dir}: a sweep; give one case's run directory")
-    return scene_from_toml(res.attrs["config_toml"]).pressure_record
 
 
 def _print_comparison(c) -> None:

@@ -348,8 +348,9 @@ class Simulation:
         its carry as well as each interval, instead of keeping the step's pair-sized
         intermediates (tens of (Nf, K) arrays per step) stacked over the interval's steps.
         Measured at dx = 0.02 (2 s window, benchmarks/calibration.py gradient): peak memory
-        2.85 -> 1.18 GiB and the same or less time (the stacking's copies and the reads
-        back were half of the backward pass). Values and gradients are the same."""
+        2.87 -> 1.21 GiB, run time 82.3 -> 66.2 s (the stacking's copies and the reads back
+        were half of the backward pass). Values and gradients agree to float32 round-off
+        (XLA compiles the two programs differently)."""
         seg = n_outputs if not segment_outputs else min(int(segment_outputs), n_outputs)
         n_segments = -(-n_outputs // seg)
         steps = self.system.steps_per_output

@@ -79,12 +79,9 @@ def plot_results(run_dir: str | Path, record: str | None = None, out: str | Path
 
 def _impact_comparison(res):
     """The run against its scene's [pressure_record] (None where the scene has none)."""
-    scene = tomllib.loads(res.attrs["config_toml"])
-    if "pressure_record" not in scene or not res.pressure.shape[1]:
-        return None
-    from jaxslosh.studies.impacts import compare_with_record
+    from jaxslosh.studies.impacts import compare_with_record, pressure_record_of
 
-    return compare_with_record(res.path.parent)
+    return compare_with_record(res) if pressure_record_of(res) is not None else None
 
 
 def _impact_panel(ax, res, c) -> None:
@@ -92,7 +89,7 @@ def _impact_panel(ax, res, c) -> None:
     (mean +- one standard deviation) at the measured arrival; mbar."""
     from jaxslosh.studies.impacts import run_blocks
 
-    k = int(tomllib.loads(res.attrs["config_toml"])["pressure_record"].get("sensor", 0))
+    k = c.sensor
     t, peak, _ = run_blocks(res, k)
     rec = c.record
     span = (rec.time >= t[0]) & (rec.time <= t[-1])

@@ -31,7 +31,7 @@ from jaxslosh.output.records import compare
 
 __all__ = ["Impact", "block_series", "find_impacts", "impact_metrics", "pre_impact_swing",
            "series_rms", "run_blocks", "run_impacts", "ImpactComparison",
-           "compare_with_record"]
+           "compare_with_record", "pressure_record_of", "sensor_run"]
 
 
 @dataclass(frozen=True)
@@ -128,15 +128,26 @@ def series_rms(t, p, t_ref, p_ref, window: tuple[float, float] | None = None) ->
     return out["rms"]
 
 
-def _run_of(run_dir):
-    from jaxslosh.output.results import SweepResults, load_results
+def sensor_run(run):
+    """``run`` (a run directory, or its loaded Results) as Results; a ValueError for a sweep
+    or a run without pressure sensors."""
+    from jaxslosh.output.results import Results, SweepResults, load_results
 
-    res = load_results(run_dir)
+    res = run if isinstance(run, Results) else load_results(run)
     if isinstance(res, SweepResults):
-        raise ValueError(f"{run_dir}: a sweep; give one case's run directory")
+        raise ValueError(f"{run}: a sweep; give one case's run directory")
     if res.pressure.shape[1] == 0:
-        raise ValueError(f"{run_dir}: the run has no pressure sensors")
+        raise ValueError(f"{res.path.parent}: the run has no pressure sensors")
     return res
+
+
+def pressure_record_of(res):
+    """The [pressure_record] table (jaxslosh.scene.PressureRecord) of the scene a run's
+    Results were made from, None where it has none."""
+    from jaxslosh.scene import scene_from_toml
+
+    source = res.attrs.get("scene_source") or None
+    return scene_from_toml(res.attrs["config_toml"], source).pressure_record
 
 
 def run_blocks(res, sensor: int = 0):
@@ -151,12 +162,12 @@ def run_blocks(res, sensor: int = 0):
     return res.sensor_time, peak[:, sensor], mean[:, sensor]
 
 
-def run_impacts(run_dir, threshold: float, separation: float = 0.5, sensor: int = 0
+def run_impacts(run, threshold: float, separation: float = 0.5, sensor: int = 0
                 ) -> tuple[list[Impact], float]:
-    """(impacts, pre-impact swing in Pa) of sensor ``sensor`` of a run's results.h5: impacts
-    from the block maxima and the swing from the block means (:func:`run_blocks`).
-    ``jaxslosh impacts DIR --threshold PA``."""
-    t, peak, mean = run_blocks(_run_of(run_dir), sensor)
+    """(impacts, pre-impact swing in Pa) of sensor ``sensor`` of a run (its directory, or its
+    loaded Results): impacts from the block maxima and the swing from the block means
+    (:func:`run_blocks`). ``jaxslosh impacts DIR --threshold PA``."""
+    t, peak, mean = run_blocks(sensor_run(run), sensor)
     return (impact_metrics(t, peak, threshold, separation),
             pre_impact_swing(t, mean, threshold, separation))
 
@@ -169,30 +180,31 @@ class ImpactComparison:
     none): its arrival, peak, plateau, arrival error, whether the peak is inside mean +- sd,
     plateau error (relative). ``swing``: (simulated, measured) pre-impact swing (Pa);
     ``block_mean_rms``: RMS (Pa) of the block-mean difference over the run's span (NaN
-    without a mean column); ``record``: the PressureSeries."""
+    without a mean column); ``record``: the PressureSeries; ``sensor``: the run's sensor
+    index it belongs to."""
 
     rows: list[dict]
     swing: tuple[float, float]
     block_mean_rms: float
     record: object
     simulated: list[Impact]
+    sensor: int
 
 
-def compare_with_record(run_dir) -> ImpactComparison:
-    """The run's sensor of its scene's [pressure_record] against that record: the measured
+def compare_with_record(run) -> ImpactComparison:
+    """The run's (its directory, or its loaded Results) sensor of its scene's
+    [pressure_record] against that record: the measured
     and the simulated series are reduced alike (the run's output interval should equal the
     record's block, e.g. 1 ms; :class:`jaxslosh.scene.PressureRecord`). Used by
     ``jaxslosh impacts DIR`` and the impact panel of ``jaxslosh plot DIR``."""
     from jaxslosh.output.records import load_pressure_record, resolve_record
-    from jaxslosh.scene import scene_from_toml
 
-    res = _run_of(run_dir)
-    source = res.attrs.get("scene_source") or None
-    scene = scene_from_toml(res.attrs["config_toml"], source)
-    pr = scene.pressure_record
+    res = sensor_run(run)
+    pr = pressure_record_of(res)
     if pr is None:
-        raise ValueError(f"{run_dir}: the run's scene has no [pressure_record] table")
-    rec = load_pressure_record(resolve_record(pr.file, source), pr.columns, pr.unit)
+        raise ValueError(f"{res.path.parent}: the run's scene has no [pressure_record] table")
+    rec = load_pressure_record(resolve_record(pr.file, res.attrs.get("scene_source") or None),
+                               pr.columns, pr.unit)
     t, peak, mean = run_blocks(res, pr.sensor)
     span = (rec.time >= t[0]) & (rec.time <= t[-1])
     measured = impact_metrics(rec.time[span], rec.block_max[span], pr.threshold,
@@ -219,4 +231,4 @@ def compare_with_record(run_dir) -> ImpactComparison:
     rms = (series_rms(t, mean, rec.time, rec.block_mean, (t[0], t[-1]))
            if rec.block_mean is not None and span.sum() >= 2 else float("nan"))
     return ImpactComparison(rows=rows, swing=swing, block_mean_rms=rms, record=rec,
-                            simulated=simulated)
+                            simulated=simulated, sensor=pr.sensor)
