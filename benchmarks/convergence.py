@@ -15,10 +15,15 @@ modal theory is the answer. For each variant of the method and each dx this meas
 - from a free decay of mode 1 (initial surface 10 mm cos(pi x / l), no motion, 10 s, fitted
   a exp(-xi omega t) cos(omega t + phi) + c): ``omega_error`` (omega / omega_1 - 1) and ``xi``.
 
-Variants (``--variants``): "lattice" (today's default: start from the lattice, alpha =
-0.01), "settled" (numerics.settle = 1 s, alpha = 0.01), "settled_alpha0" (settle 1 s, no
-artificial viscosity). The observed order between successive dx is printed per variant.
-Writes one JSON line per row (``--json`` collects them; docs/convergence.json).
+Variants (``--variants``), each naming its density diffusion so that it does not follow the
+default: without density diffusion (the default until 2026-12-19), "lattice" (start from the
+lattice, alpha = 0.01), "settled" (numerics.settle = 1 s, alpha = 0.01), "settled_alpha0"
+(settle 1 s, no artificial viscosity); with the Antuono et al. (2010) density diffusion,
+delta = 0.1 (the default since), "antuono" (from the lattice, alpha = 0.01: today's default),
+"settled_antuono" (settle 1 s) and "settled_antuono_alpha0.002" (settle 1 s, alpha = 0.002).
+The observed order between successive dx is printed per variant. Writes one JSON line per row
+(``--json`` collects them; docs/convergence.json holds the first three,
+docs/convergence_diffusion.json the last three).
 
     python benchmarks/convergence.py [--dx 0.04 0.03 0.02 0.015] [--variants ...]
         [--json docs/convergence.json] [--out runs/convergence] [--no-decay] [--no-still]
@@ -43,9 +48,14 @@ from _report import report  # noqa: E402
 
 CONFIG = Path(__file__).parents[1] / "configs" / "small_amplitude.toml"
 VARIANTS = {
-    "lattice": {"numerics.settle": 0.0},
-    "settled": {"numerics.settle": 1.0},
-    "settled_alpha0": {"numerics.settle": 1.0, "numerics.alpha": 0.0},
+    "lattice": {"numerics.settle": 0.0, "numerics.density_diffusion": "none"},
+    "settled": {"numerics.settle": 1.0, "numerics.density_diffusion": "none"},
+    "settled_alpha0": {"numerics.settle": 1.0, "numerics.alpha": 0.0,
+                       "numerics.density_diffusion": "none"},
+    "antuono": {"numerics.settle": 0.0, "numerics.density_diffusion": "antuono"},
+    "settled_antuono": {"numerics.settle": 1.0, "numerics.density_diffusion": "antuono"},
+    "settled_antuono_alpha0.002": {"numerics.settle": 1.0, "numerics.alpha": 0.002,
+                                   "numerics.density_diffusion": "antuono"},
 }
 
 

@@ -118,7 +118,7 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dx", type=float, nargs="+", default=[0.006])
     ap.add_argument("--diffusion", nargs="+", default=["fourtakas"],
-                    choices=["none", "molteni", "fourtakas"])
+                    choices=["none", "molteni", "fourtakas", "antuono"])
     ap.add_argument("--duration", type=float, default=8.0)
     ap.add_argument("--out", default="runs/spheric")
     ap.add_argument("--json")

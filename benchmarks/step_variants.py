@@ -6,6 +6,9 @@ rebuild, best of 3 over 20 rebuilds):
 - ``separate_passes``: continuity and momentum each gather their neighbours and evaluate the
   kernel (the step before this change);
 - ``fused`` (adopted): one pair geometry shared by both passes, packed gathers;
+- ``fused_diffusion_fourtakas`` / ``fused_diffusion_antuono``: the same with the density
+  diffusion (jaxslosh.sph.forces.density_diffusion_rate; antuono is the scene default, the
+  other rows have none, as the numba reference; their accelerations differ by the physics);
 - ``fused_energy_budget``: the same with the energy budget's powers (jaxslosh.sph.energy), whose
   dissipation sum shares the momentum pass's one reduction;
 - ``cond_on_list_every_step``: the same, with the list passed through a ``lax.cond`` (a
@@ -181,7 +184,8 @@ def _cell_sort_builder(search, n, run_capacity, capacity):
 
 def measure(dx: float, warmup: float) -> list[dict]:
     scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": dx, "run.duration": warmup,
-                                         "run.snapshot_interval": 0.0})
+                                         "run.snapshot_interval": 0.0,
+                                         "numerics.density_diffusion": "none"})
     sim = make_simulation(scene, energy_budget=False)   # the step the numba reference does
     sy, params = sim.system, sim.system.params
     state, nbrs = sy.init(params)
@@ -216,6 +220,9 @@ def measure(dx: float, warmup: float) -> list[dict]:
     # Same physics in every variant: after 100 steps the accelerations agree to round-off.
     force_row("separate_passes", _separate(sy, params), nbrs)
     force_row("fused", _fused(sy, params), nbrs)
+    for form in ("fourtakas", "antuono"):      # the density diffusion's cost (other physics)
+        force_row(f"fused_diffusion_{form}",
+                  _fused(sy, dataclasses.replace(params, density_diffusion=form)), nbrs)
     sy_e = dataclasses.replace(sy, energy_budget=True)
     state_e = sy_e.init(params, nbrs)[0]
     loop_e = _force_loop(lambda s, v, p, nb: sy_e.complete(s, v, p, nb, params), sy_e, params)

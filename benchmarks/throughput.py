@@ -19,6 +19,7 @@ checked against jaxslosh's at the timed state (``rate_check``: largest relative 
     python benchmarks/throughput.py --dx 0.04 --duration 0.5 --no-numba
     python benchmarks/throughput.py --json docs/throughput.json
     python benchmarks/throughput.py --neighbors cells jax-md     # both list builders
+    python benchmarks/throughput.py --density-diffusion none antuono --no-numba   # its cost
 
 Numba runs with OMP_WAIT_POLICY=PASSIVE unless set: with OpenMP's default spinning threads a
 second busy process on a 2-core machine slowed numba's step 20-fold (measured).
@@ -94,8 +95,9 @@ def _with_builder(sim, builder: str | None):
 
 
 def measure(dx: float, warmup: float, duration: float, dtype: str, numba: bool,
-            builder: str | None = None) -> list[dict]:
+            builder: str | None = None, diffusion: str = "none") -> list[dict]:
     scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": dx, "numerics.dtype": dtype,
+                                         "numerics.density_diffusion": diffusion,
                                          "run.duration": warmup + duration,
                                          "run.snapshot_interval": 0.0})
     # energy_budget=False: the step the numba reference does
@@ -124,7 +126,8 @@ def measure(dx: float, warmup: float, duration: float, dtype: str, numba: bool,
     pairs = int(jnp.sum(valid & (jnp.sum(dr * dr, -1) < (3 * scene.smoothing_length) ** 2)))
     n = system.n_fluid + system.n_wall
     steps_10 = 10.0 / system.dt
-    common = dict(neighbors=system.neighbors.builder, dx=dx, dtype=dtype, particles=n,
+    common = dict(neighbors=system.neighbors.builder, density_diffusion=diffusion, dx=dx,
+                  dtype=dtype, particles=n,
                   fluid=system.n_fluid, wall=system.n_wall, steps=steps,
                   device=f"{jax.devices()[0].platform}: {_machine()}")
 
@@ -165,11 +168,17 @@ def main() -> None:
     p.add_argument("--neighbors", nargs="+", choices=["cells", "jax-md"], default=[None],
                    help="neighbour-list builders to time (default: the process default; "
                         "numba runs with the first)")
+    p.add_argument("--density-diffusion", nargs="+", default=["none"],
+                   choices=["none", "molteni", "fourtakas", "antuono"],
+                   help="the step's density diffusion (default none, the step the numba "
+                        "reference does, which runs with the first builder and none only; the "
+                        "scene default is antuono)")
     p.add_argument("--json", help="also write all rows to this JSON file")
     args = p.parse_args()
-    report((r for dx in args.dx for k, builder in enumerate(args.neighbors)
+    report((r for dx in args.dx for form in args.density_diffusion
+            for k, builder in enumerate(args.neighbors)
             for r in measure(dx, args.warmup, args.duration, args.dtype,
-                             not args.no_numba and k == 0, builder)),
+                             not args.no_numba and k == 0 and form == "none", builder, form)),
            args.json)
 
 

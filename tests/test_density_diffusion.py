@@ -1,19 +1,23 @@
 """delta-SPH density diffusion (jaxslosh.sph.forces.density_diffusion_rate): zero for a uniform
-field, conservative (sum_i V_i D_i = 0), and the hydrostatically consistent form (Fourtakas et
-al. 2019) leaves a hydrostatic column as it is where Molteni & Colagrossi's form does not."""
+field, conservative (sum_i V_i D_i = 0), the hydrostatically consistent forms (Fourtakas et
+al. 2019, and Antuono et al. 2010 on the same difference) leave a hydrostatic column as it is
+where Molteni & Colagrossi's form does not, and Antuono's renormalised form also leaves a
+linear (non-hydrostatic) density field as it is where the support is truncated."""
 
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from helpers import make_scene
+from jaxslosh.runtime import float64
 from jaxslosh.sph.integrate import make_system
 
 
-def _diffusion(form, density=None, velocity=None):
+def _diffusion(form, density=None, velocity=None, dtype="float32"):
     """(system, D (Nf,)) of the small test tank at rest: with zero velocity eq. (7) vanishes
     and the density rate is the diffusion term alone."""
-    system = make_system(make_scene(numerics={"density_diffusion": form, "delta": 0.1}))
+    system = make_system(make_scene(numerics={"density_diffusion": form, "delta": 0.1,
+                                              "dtype": dtype}))
     nbrs = system.neighbors.allocate(system.all_positions(system.initial_position))
     rho = system.initial_density if density is None else density
     v = jnp.zeros_like(system.initial_position) if velocity is None else velocity
@@ -26,7 +30,7 @@ def test_uniform_field_diffuses_nothing():
     assert np.max(np.abs(rate)) < 1e-9
 
 
-@pytest.mark.parametrize("form", ["molteni", "fourtakas"])
+@pytest.mark.parametrize("form", ["molteni", "fourtakas", "antuono"])
 def test_diffusion_is_conservative(form):
     """Random densities (+-1 %): sum_i V_i D_i = 0 to round-off (antisymmetric pairs), while
     the individual rates are of order delta h c0 |grad^2 rho| h^2 / h^2."""
@@ -40,12 +44,30 @@ def test_diffusion_is_conservative(form):
     assert np.max(np.abs(rate)) > 1.0
 
 
-def test_hydrostatic_column_stays_hydrostatic():
+@pytest.mark.parametrize("form", ["fourtakas", "antuono"])
+def test_hydrostatic_column_stays_hydrostatic(form):
     """The initial hydrostatic column (density growing with depth, eq. 16): the
-    hydrostatically consistent form diffuses at most 1e-4 of what Molteni's does (measured
-    1.6e-6); Molteni's pulls the truncated-support rows near the surface and the walls
-    towards uniform density."""
+    hydrostatically consistent forms diffuse at most 1e-4 of what Molteni's does (measured
+    5e-5 and 4e-5 in float32, float32 round-off of rho ~ 1000); Molteni's pulls the
+    truncated-support rows near the surface and the walls towards uniform density."""
     _, molteni = _diffusion("molteni")
-    _, fourtakas = _diffusion("fourtakas")
+    _, consistent = _diffusion(form)
     assert np.max(np.abs(molteni)) > 0.1           # kg/m^3/s: a real drift of the column
-    assert np.max(np.abs(fourtakas)) < 1e-4 * np.max(np.abs(molteni))
+    assert np.max(np.abs(consistent)) < 1e-4 * np.max(np.abs(molteni))
+
+
+def test_renormalized_form_leaves_a_linear_field():
+    """Hydrostatic column plus a linear density field rho' = (1e-2 x + 2e-2 z) kg/m^3 (a
+    wave's dynamic pressure, locally), in float64: Fourtakas' form diffuses it at the free
+    surface and the walls, where sum_j r_ji F_ij V_j does not vanish (an O(delta c0
+    |grad rho'|) rate that does not fall with h; measured 0.037 kg/m^3/s); Antuono's
+    renormalised form leaves it (psi is zero for a linear field; measured 1.1e-4 kg/m^3/s,
+    the Tait curvature of the column at second order)."""
+    with float64():
+        system, _ = _diffusion("molteni", dtype="float64")
+        x, z = system.initial_position[:, 0], system.initial_position[:, 1]
+        rho = system.initial_density + 1e-2 * x + 2e-2 * z
+        _, fourtakas = _diffusion("fourtakas", density=rho, dtype="float64")
+        _, antuono = _diffusion("antuono", density=rho, dtype="float64")
+    assert np.max(np.abs(fourtakas)) > 0.02
+    assert np.max(np.abs(antuono)) < 0.01 * np.max(np.abs(fourtakas))

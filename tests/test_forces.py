@@ -84,7 +84,9 @@ def test_shared_pair_geometry_equals_separate_passes(balsara):
     v_half, pos = sys.drift(state)
     nbrs, _ = sys.neighbors.update(sys.all_positions(pos), nbrs)
     fused = sys.complete(state, v_half, pos, nbrs, sys.params)
-    drho = sys.density_rate(sys.params, pos, v_half, state.density, nbrs.idx)
+    # (the step's time enters the density diffusion's hydrostatic correction)
+    drho = sys.density_rate(sys.params, pos, v_half, state.density, nbrs.idx,
+                            step=state.step + 1)
     rho = state.density + sys.dt * drho
     acc = sys.acceleration(sys.params, pos, v_half, rho, state.step + 1, nbrs.idx)
     np.testing.assert_allclose(np.asarray(fused.density_rate), np.asarray(drho), rtol=1e-12,

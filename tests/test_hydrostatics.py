@@ -10,7 +10,7 @@ from helpers import make_scene
 from jaxslosh.scene import natural_frequency
 
 
-@pytest.fixture(scope="module", params=["none", "fourtakas"])
+@pytest.fixture(scope="module", params=["none", "fourtakas", "antuono"])
 def still_water(tmp_path_factory, request):
     # 0.8 m x 0.3 m of water at dx = 0.025 (384 particles), 2 s: about 4600 steps; without
     # and with (hydrostatically consistent) density diffusion.

@@ -12,17 +12,25 @@ from jaxslosh.engine.program import case_inputs
 from jaxslosh.studies.run import make_simulation
 
 
-def _still(settle: float):
+def _still(settle: float, diffusion: str = "none", dx: float = 0.025):
     # the small test tank (0.8 m x 0.3 m deep, dx = 0.025: 384 particles) at rest, 1.2 s
-    return make_scene(numerics={"dx": 0.025, "dtype": "float32", "settle": settle},
+    return make_scene(numerics={"dx": dx, "dtype": "float32", "settle": settle,
+                                "density_diffusion": diffusion},
                       probes={"x": [0.03, 0.4]}, run={"duration": 1.2, "output_interval": 0.01})
+
+
+def _probe_rms(scene, out):
+    res = jaxslosh.run(scene, out=out, progress=False, plot=False)
+    assert res.status == "completed"
+    return np.sqrt(np.mean(res.elevation**2, axis=0))
 
 
 def test_settling_removes_the_start_up_waves_of_the_lattice(tmp_path):
     """Started from the lattice the tank at rest makes waves (the kernel truncated at the free
     surface and beside the dry wall particles: measured 0.65 / 0.74 mm RMS at the wall and the
     centre probes over 1.2 s, ~0.03 dx); settled for 0.5 s they are 0.053 / 0.025 mm. The probes are
-    zeroed on the settled still state, so they read exactly 0 at t = 0."""
+    zeroed on the settled still state, so they read exactly 0 at t = 0. Without density
+    diffusion: the settling's own effect (the default diffusion's is the next test)."""
     rms = {}
     for settle in (0.0, 0.5):
         res = jaxslosh.run(_still(settle), out=tmp_path / str(settle), progress=False,
@@ -34,6 +42,19 @@ def test_settling_removes_the_start_up_waves_of_the_lattice(tmp_path):
     assert np.all(rms[0.0] > 0.3e-3)
     assert np.all(rms[0.5] < 0.15e-3)
     assert np.all(rms[0.5] < 0.25 * rms[0.0])
+
+
+def test_still_water_creep_of_the_default_diffusion_falls_under_refinement(tmp_path):
+    """With the default density diffusion ("antuono") the settled top rows, whose density is
+    not hydrostatic (eq. 8's equilibrium with a truncated kernel), keep diffusing, and the
+    still level creeps up: measured (settled 0.5 s, 1.2 s) probe RMS 0.157 / 0.076 mm at
+    dx = 0.025 and 0.011 / 0.022 mm at dx = 0.0125 (no diffusion: 0.053 / 0.025 and 0.014 /
+    0.006 mm). It is a truncation error that falls faster than dx^2: the bound asks for 4x
+    (dx^2) and 0.05 mm at the finer dx."""
+    coarse = _probe_rms(_still(0.5, "antuono", 0.025), tmp_path / "coarse")
+    fine = _probe_rms(_still(0.5, "antuono", 0.0125), tmp_path / "fine")
+    assert np.max(fine) < 0.25 * np.max(coarse), (coarse, fine)
+    assert np.max(fine) < 0.05e-3, fine
 
 
 def test_settled_inputs_keep_the_mass_and_stay_near_the_lattice():

@@ -27,15 +27,16 @@ def _final(scene, dt, tmp_path):
     return last["position"], last["velocity"]
 
 
-@pytest.fixture(scope="module")
-def refinement(tmp_path_factory):
+@pytest.fixture(scope="module", params=["none", "antuono"])
+def refinement(request, tmp_path_factory):
     scene = make_scene(surge={"amplitude": 0.01, "frequency_ratio": 1.0},
+                       numerics={"density_diffusion": request.param},
                        run={"duration": 0.2, "output_interval": OUT, "snapshot_interval": 0.2,
                             "checkpoint_interval": 0.0})
     steps = math.ceil(OUT / time_step_limit(scene))      # steps per output at the limit
     tmp = tmp_path_factory.mktemp("dt")
     dts = [OUT / (steps * k) for k in (1, 2, 4, 16)]
-    return [_final(scene, dt, tmp) for dt in dts]
+    return request.param, [_final(scene, dt, tmp) for dt in dts]
 
 
 def _orders(errors):
@@ -43,14 +44,18 @@ def _orders(errors):
 
 
 def test_velocities_converge_at_second_order(refinement):
-    *runs, (_, v_ref) = refinement
+    """Second order without density diffusion. With it, the diffusion D(rho^n) enters the
+    first-order density drift and relaxes the density at a rate ~ delta c0 / h, which carries
+    that first-order error into the velocities: measured errors 0.091, 0.040, 0.017 mm/s
+    (order 1.2-1.3), each 8x below the undiffused step's, whose density noise it smooths."""
+    diffusion, (*runs, (_, v_ref)) = refinement
     errors = [float(np.max(np.abs(v - v_ref))) for _, v in runs]
     assert errors[0] < 2e-3                        # m/s: already small at the limit
-    assert min(_orders(errors)) > 1.6, errors
+    assert min(_orders(errors)) > (1.6 if diffusion == "none" else 1.0), errors
 
 
 def test_positions_converge_at_first_order(refinement):
-    *runs, (p_ref, _) = refinement
+    _, (*runs, (p_ref, _)) = refinement
     errors = [float(np.max(np.abs(p - p_ref))) for p, _ in runs]
     assert errors[0] < 2e-5                        # m: a thousandth of a particle spacing
     assert min(_orders(errors)) > 0.8, errors

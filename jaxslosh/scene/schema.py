@@ -279,10 +279,11 @@ class Numerics:
     alpha: float = _f("float", 0.01, doc="Monaghan artificial viscosity alpha (eq. 9)", lo=0)
     beta: float = _f("float", 0.0, doc="Monaghan artificial viscosity beta (eq. 9)", lo=0)
     balsara: bool = _f("bool", False, doc="Balsara switch on the artificial viscosity")
-    density_diffusion: str = _f("str", "none", doc="delta-SPH density diffusion in eq. (7): "
-                                "Molteni & Colagrossi (2009), or its hydrostatically consistent "
-                                "form (Fourtakas et al. 2019)",
-                                choices=("none", "molteni", "fourtakas"))
+    density_diffusion: str = _f("str", "antuono", doc="delta-SPH density diffusion in eq. (7): "
+                                "Molteni & Colagrossi (2009), its hydrostatically consistent "
+                                "form (Fourtakas et al. 2019), or the renormalised-gradient "
+                                "form of Antuono et al. (2010), consistent at the free surface",
+                                choices=("none", "molteni", "fourtakas", "antuono"))
     delta: float = _f("float", 0.1, doc="density-diffusion coefficient delta (with "
                       "density_diffusion)", lo=0, hi=1)
     dtype: str = _f("str", "float32", doc="floating-point precision",

@@ -24,12 +24,17 @@ from jaxslosh.sph.kernels import kernel_gradient_factor
 
 __all__ = ["SPHParams", "PairGeometry", "pair_geometry", "pressure_from_density",
            "density_from_pressure", "sound_speed_at", "velocity_gradients", "continuity_rate",
-           "density_diffusion_rate", "DENSITY_DIFFUSION",
+           "density_diffusion_rate", "pair_density_difference",
+           "renormalized_density_gradient", "DENSITY_DIFFUSION",
            "momentum_rate", "momentum_coefficients", "pair_sum",
            "balsara_switch"]
 
 GAMMA = 7.0  # Tait exponent, eq. (16)
-DENSITY_DIFFUSION = ("none", "molteni", "fourtakas")
+DENSITY_DIFFUSION = ("none", "molteni", "fourtakas", "antuono")
+# Below this determinant of the renormalisation matrix M_i (1 for a full kernel support, about
+# 0.5 at a flat free surface) the neighbourhood is too sparse to renormalise (a splash
+# particle): its density gradient is taken as zero there (the Molteni form for that row).
+RENORMALIZATION_MIN_DET = 0.05
 
 
 @jax.tree_util.register_dataclass
@@ -42,7 +47,8 @@ class SPHParams:
     density-diffusion coefficient (dimensionless, :func:`density_diffusion_rate`); nu: the
     kinematic viscosity (m^2/s) of the laminar term and of the boundary-layer damping, and
     breadth: the tank breadth b (m) of the latter (:mod:`jaxslosh.sph.viscosity`).
-    ``balsara``, ``density_diffusion`` ("none" | "molteni" | "fourtakas"), ``laminar`` (the
+    ``balsara``, ``density_diffusion`` ("none" | "molteni" | "fourtakas" | "antuono"),
+    ``laminar`` (the
     laminar viscosity on) and ``boundary_layer`` (None, or the damped mode's (omega_m in rad/s,
     G_m in 1/m, whether the front and back walls count)) are static: they change the traced
     program, not a value in it.
@@ -137,42 +143,93 @@ def continuity_rate(pairs: PairGeometry, m_j):
     return jnp.sum(m_j * pairs.grad_factor * pairs.v_dot_r, axis=1)
 
 
-def density_diffusion_rate(pairs: PairGeometry, rho_i, rho_j, volume_j, fluid_j, force_ij,
-                           params: SPHParams):
+def pair_density_difference(pairs: PairGeometry, rho_i, rho_j, force_ij, params: SPHParams):
+    """The density difference (R, K) in kg/m^3 that the density diffusion smooths:
+    rho_j - rho_i ("molteni"), or with the pair's hydrostatic step removed ("fourtakas",
+    "antuono"; Fourtakas, Dominguez, Vacondio & Rogers 2019):
+
+        rho_j - rho_i - rho^H_ji,   rho^H_ji = rho0 f_ij . r_ji / c_m^2,
+        c_m^2 = c0^2 (rho_m / rho0)^(gamma - 1),   rho_m = (rho_i + rho_j) / 2      (eq. 16)
+
+    with f_ij (``force_ij``, (R, K, 2) or (R, 1, 2), m/s^2) the tank-frame body force at the
+    pair's midpoint and r_ji = r_j - r_i. rho^H_ji is the density step dp / c^2 of the
+    hydrostatic pressure step dp = rho0 f . dr (the initial state's, jaxslosh.sph.particles)
+    at the pair's mean state (midpoint rule): Fourtakas et al. write it rho0 [(1 + rho0 g
+    z_ji / B)^(1/gamma) - 1] (the Tait inverse about p = 0); this agrees to first order in the
+    compression and is exact to second order in |r_ij| at any depth. It is antisymmetric in
+    i, j, as rho_j - rho_i is.
+    """
+    diff = rho_j - rho_i[:, None]
+    if params.density_diffusion in ("fourtakas", "antuono"):
+        rho_m = 0.5 * (rho_j + rho_i[:, None])
+        c2 = params.c0**2 * (rho_m / params.rho0) ** (int(GAMMA) - 1)   # integer power: no exp/log
+        f_dot_r = -jnp.sum(force_ij * pairs.dr, axis=-1)                       # f . r_ji
+        diff = diff - params.rho0 * f_dot_r / c2
+    return diff
+
+
+def renormalized_density_gradient(pairs: PairGeometry, difference, volume_j, fluid_j):
+    """Renormalised gradient (R, 2) in kg/m^4 of the density field whose pair differences are
+    ``difference`` (R, K) (:func:`pair_density_difference`), over the fluid neighbours
+    (Antuono et al. 2010, eq. 5; Randles & Libersky 1996):
+
+        <grad rho>_i = L_i sum_j (rho_j - rho_i) grad_i W_ij V_j,
+        L_i = M_i^-1,   M_i = sum_j (r_j - r_i) (x) grad_i W_ij V_j = sum_j (-F_ij) r_ij r_ij^T V_j
+
+    exact for a linear field whatever the support's truncation (free surface, walls: wall
+    particles take no part). Where det M_i < RENORMALIZATION_MIN_DET (a splash particle with
+    a few neighbours) the gradient is 0.
+    """
+    weight = jnp.where(fluid_j, -pairs.grad_factor * volume_j, 0.0)      # (R, K), >= 0
+    x, z = pairs.dr[..., 0], pairs.dr[..., 1]
+    diff = difference * weight
+    mxx, mxz, mzz, bx, bz = row_sums(weight * x * x, weight * x * z, weight * z * z,
+                                     -diff * x, -diff * z)
+    det = mxx * mzz - mxz * mxz
+    ok = det > RENORMALIZATION_MIN_DET
+    inv = jnp.where(ok, 1.0 / jnp.where(ok, det, 1.0), 0.0)
+    return jnp.stack([(mzz * bx - mxz * bz) * inv, (mxx * bz - mxz * bx) * inv], axis=-1)
+
+
+def density_diffusion_rate(pairs: PairGeometry, difference, volume_j, fluid_j,
+                           params: SPHParams, gradient_i=None, gradient_j=None):
     """delta-SPH density diffusion (R,) in kg/m^3/s, added to the continuity rate (7):
 
-        D_i = 2 delta h c0 sum_j (rho_j - rho_i - rho^H_ji) (r_ji . grad_i W_ij) / |r_ij|^2 V_j
-            = -2 delta h c0 sum_j (rho_j - rho_i - rho^H_ji) F_ij V_j
+        D_i = 2 delta h c0 sum_j psi_ji (r_ji . grad_i W_ij) / |r_ij|^2 V_j
+            = -2 delta h c0 sum_j psi_ji F_ij V_j
 
     over the fluid neighbours j (``fluid_j`` (R, K); wall particles take no part), with
     grad_i W_ij = F_ij r_ij (F_ij <= 0), V_j = m_j / rho_j (m^2) and r_ji = r_j - r_i.
-    "molteni" (Molteni & Colagrossi 2009): rho^H = 0. It smooths the density noise of
-    weakly-compressible SPH, but a hydrostatic column, whose density grows with depth, is
-    diffused towards uniform density near the free surface and the walls, where the kernel
-    support is truncated. "fourtakas" (Fourtakas, Dominguez, Vacondio & Rogers 2019) subtracts
-    the hydrostatic density difference of the pair under the body force, so that a hydrostatic
-    field diffuses nothing. Fourtakas et al. write it rho0 [(1 + rho0 g z_ji / B)^(1/gamma) - 1]
-    (the Tait inverse about p = 0); here the density step drho = dp / c^2 of the hydrostatic
-    pressure step dp = rho0 f . dr (the initial state's, jaxslosh.sph.particles) is taken at
-    the pair's mean state (midpoint rule):
+    ``difference`` is :func:`pair_density_difference`. The forms differ in psi_ji:
 
-        rho^H_ji = rho0 f_ij . r_ji / c_m^2,   c_m^2 = c0^2 (rho_m / rho0)^(gamma - 1),
-        rho_m = (rho_i + rho_j) / 2                                          (eq. 16)
+    - "molteni" (Molteni & Colagrossi 2009): psi_ji = rho_j - rho_i. It smooths the density
+      noise of weakly-compressible SPH, but a hydrostatic column, whose density grows with
+      depth, is diffused towards uniform density near the free surface and the walls, where
+      the kernel support is truncated.
+    - "fourtakas" (Fourtakas et al. 2019): psi_ji = rho_j - rho_i - rho^H_ji, so that a
+      hydrostatic field diffuses nothing. Any other density gradient (a wave's dynamic
+      pressure) still enters at first order where the support is truncated: at the free
+      surface sum_j r_ji F_ij V_j is O(1/h), so D_i ~ delta c0 |grad rho| does not vanish as
+      h -> 0 there (measured: it lifts the mean level and adds a phase lag in
+      benchmarks/convergence.py).
+    - "antuono" (Antuono, Colagrossi, Marrone & Molteni 2010, eq. 6; the delta-SPH scheme),
+      on the hydrostatically corrected difference: psi_ji = rho_j - rho_i - rho^H_ji -
+      (1/2) (<grad rho>_i + <grad rho>_j) . r_ji with the renormalised gradients of that
+      difference (:func:`renormalized_density_gradient`; ``gradient_i`` (R, 2),
+      ``gradient_j`` (R, K, 2)). psi vanishes for a hydrostatic field plus any linear one and
+      is O(|r|^3) for a smooth one (the trapezoidal rule), so the term is consistent at the
+      free surface and at the walls and vanishes as h -> 0 everywhere.
 
-    with f_ij (``force_ij``, (R, K, 2) or (R, 1, 2), m/s^2) the tank-frame body force at the
-    pair's midpoint. It agrees with theirs to first order in the compression, is exact to
-    second order in |r_ij| at any depth, and is antisymmetric in i, j, so that, with V_i D_i
-    antisymmetric, the total sum_i V_i D_i is zero: the term moves density between particles
-    and changes no mass.
+    Each psi is antisymmetric in i, j and the weight symmetric, so with V_i D_i antisymmetric
+    the total sum_i V_i D_i is zero: the term moves density between particles and changes no
+    mass.
     """
-    diff = rho_j - rho_i[:, None]
-    if params.density_diffusion == "fourtakas":
-        rho_m = 0.5 * (rho_j + rho_i[:, None])
-        c2 = params.c0**2 * (rho_m / params.rho0) ** (GAMMA - 1.0)
-        f_dot_r = -jnp.sum(force_ij * pairs.dr, axis=-1)                       # f . r_ji
-        diff = diff - params.rho0 * f_dot_r / c2
+    psi = difference
+    if params.density_diffusion == "antuono":
+        mean_gradient = 0.5 * (gradient_i[:, None, :] + gradient_j)
+        psi = psi + jnp.sum(mean_gradient * pairs.dr, axis=-1)       # - <grad rho> . r_ji
     weight = jnp.where(fluid_j, pairs.grad_factor * volume_j, 0.0)
-    return -2.0 * params.delta * params.h * params.c0 * jnp.sum(diff * weight, axis=1)
+    return -2.0 * params.delta * params.h * params.c0 * jnp.sum(psi * weight, axis=1)
 
 
 def momentum_coefficients(pairs: PairGeometry, rho_i, p_i, switch_i, rho_j, p_j, m_j,

@@ -58,9 +58,11 @@ from jaxslosh.sph.forces import (
     density_diffusion_rate,
     density_from_pressure,
     momentum_coefficients,
+    pair_density_difference,
     pair_geometry,
     pair_sum,
     pressure_from_density,
+    renormalized_density_gradient,
     sound_speed_at,
     velocity_gradients,
 )
@@ -137,21 +139,29 @@ class SPHSystem:
                                  fluid[..., 3], mask, params.h)
         return p_w
 
-    def fluid_pairs(self, params: SPHParams, position, velocity, idx):
+    def fluid_pairs(self, params: SPHParams, position, velocity, idx, density=None):
         """The fluid rows' neighbour slots at one instant: (j (Nf, K) neighbour index, 0 on
-        padded slots; mask (Nf, K) real neighbours; :class:`PairGeometry`). Walls move with the
-        tank (v = 0 in its frame). Positions and velocities of the neighbours are fetched in
-        one gather of (x, z, vx, vz) rows."""
+        padded slots; mask (Nf, K) real neighbours; :class:`PairGeometry`; thermo). Walls move
+        with the tank (v = 0 in its frame). Positions and velocities of the neighbours are
+        fetched in one gather of (x, z, vx, vz) rows; given the fluid ``density`` (Nf,) and
+        with density diffusion on, the same gather fetches the neighbours' (rho, m) as
+        ``thermo`` (Nf, K, 2) (wall slots (1, 0); else None), which the diffusion needs
+        (one gather instead of two: measured -0.1 ms of 2.3 per step at dx = 0.02)."""
         nf, nw = self.n_fluid, self.n_wall
         idx_f = idx[:nf]
         mask = idx_f < nf + nw
         j = jnp.where(mask, idx_f, 0)
-        kinematics = jnp.concatenate(
-            [self.all_positions(position),
-             jnp.concatenate([velocity, jnp.zeros((nw, 2), velocity.dtype)])], axis=1)[j]
-        pairs = pair_geometry(position, velocity, kinematics[..., :2], kinematics[..., 2:],
+        columns = [self.all_positions(position),
+                   jnp.concatenate([velocity, jnp.zeros((nw, 2), velocity.dtype)])]
+        with_thermo = density is not None and params.density_diffusion != "none"
+        if with_thermo:
+            columns.append(jnp.stack(
+                [jnp.concatenate([density, jnp.ones((nw,), density.dtype)]),
+                 jnp.concatenate([self.fluid_mass, jnp.zeros((nw,), density.dtype)])], axis=1))
+        gathered = jnp.concatenate(columns, axis=1)[j]
+        pairs = pair_geometry(position, velocity, gathered[..., :2], gathered[..., 2:4],
                               mask, params.h)
-        return j, mask, pairs
+        return j, mask, pairs, (gathered[..., 4:] if with_thermo else None)
 
     def _continuity_masses(self, density, j):
         """Neighbour masses in eq. (7) (Nf, K): a wall particle has the fixed volume V_w of its
@@ -166,21 +176,18 @@ class SPHSystem:
         """drho/dt (Nf,) of the fluid particles, eq. (7), plus the density diffusion of
         params.density_diffusion (:func:`~jaxslosh.sph.forces.density_diffusion_rate`; the
         hydrostatic correction takes the body force at ``step`` of ``motion``). ``pairs`` is
-        the (j, mask, PairGeometry) of :meth:`fluid_pairs` when the caller has it."""
-        j, mask, geometry = (self.fluid_pairs(params, position, velocity, idx) if pairs is None
-                             else pairs)
+        the (j, mask, PairGeometry, thermo) of :meth:`fluid_pairs` when the caller has it."""
+        j, mask, geometry, thermo = (self.fluid_pairs(params, position, velocity, idx, density)
+                                     if pairs is None else pairs)
         rate = continuity_rate(geometry, self._continuity_masses(density, j))
         if params.density_diffusion == "none":
             return rate
         nf, nw = self.n_fluid, self.n_wall
         fluid_j = mask & (j < nf)
-        # (rho, m) of the fluid neighbours in one gather (wall slots are masked out)
-        thermo = jnp.stack([jnp.concatenate([density, jnp.ones((nw,), density.dtype)]),
-                            jnp.concatenate([self.fluid_mass, jnp.zeros((nw,), density.dtype)])],
-                           axis=1)[j]
+        # (rho, m) of the neighbours, wall slots masked out: gathered with the kinematics
         rho_j = thermo[..., 0]
         force = None
-        if params.density_diffusion == "fourtakas":
+        if params.density_diffusion in ("fourtakas", "antuono"):
             # The body force at each pair's midpoint (uniform without pitch: one per row).
             motion = self.motion if motion is None else motion
             t = self.time_of(jnp.zeros((), jnp.int32) if step is None else step)
@@ -188,8 +195,15 @@ class SPHSystem:
                 force = body_force(motion, t, position)[:, None, :]
             else:
                 force = body_force(motion, t, position[:, None, :] - 0.5 * geometry.dr)
-        return rate + density_diffusion_rate(geometry, density, rho_j, thermo[..., 1] / rho_j,
-                                             fluid_j, force, params)
+        difference = pair_density_difference(geometry, density, rho_j, force, params)
+        volume_j = thermo[..., 1] / rho_j
+        gradient = gradient_j = None
+        if params.density_diffusion == "antuono":
+            # The renormalised gradient of every fluid particle, then its neighbours'.
+            gradient = renormalized_density_gradient(geometry, difference, volume_j, fluid_j)
+            gradient_j = jnp.concatenate([gradient, jnp.zeros((nw, 2), gradient.dtype)])[j]
+        return rate + density_diffusion_rate(geometry, difference, volume_j, fluid_j, params,
+                                             gradient, gradient_j)
 
     def acceleration(self, params: SPHParams, position, velocity, density, step, idx,
                      motion: Motion | None = None, pairs=None, parts: bool = False):
@@ -203,8 +217,8 @@ class SPHSystem:
         their dissipation and the laminar term's (W/m)."""
         motion = self.motion if motion is None else motion
         nf, nw = self.n_fluid, self.n_wall
-        j, mask, geometry = (self.fluid_pairs(params, position, velocity, idx) if pairs is None
-                             else pairs)
+        j, mask, geometry, _ = (self.fluid_pairs(params, position, velocity, idx)
+                                if pairs is None else pairs)
         p_f = pressure_from_density(density, params)
         p_w = self.wall_pressure(params, position, density, step, idx, motion)
         rho_w = density_from_pressure(p_w, params)
@@ -323,7 +337,7 @@ class SPHSystem:
         density drift (eq. 7), the forces at t^{n+1} (eqs. 8-9, 14-17) and the last kick."""
         dt = jnp.asarray(self.dt, self.dtype)
         step = state.step + 1
-        pairs = self.fluid_pairs(params, position, v_half, nbrs.idx)     # shared by (7) and (8)
+        pairs = self.fluid_pairs(params, position, v_half, nbrs.idx, state.density)  # (7), (8)
         drho = self.density_rate(params, position, v_half, state.density, nbrs.idx, pairs,
                                  step, motion)
         density = state.density + dt * drho                              # drift (density)

@@ -132,8 +132,8 @@ def scene_value(scene: Scene, name: str) -> float:
     if name == "numerics.delta":
         if scene.numerics.density_diffusion == "none":
             raise CalibrationError("--param numerics.delta: the scene has no density "
-                                   'diffusion; set numerics.density_diffusion = "fourtakas" '
-                                   'or "molteni"')
+                                   'diffusion; set numerics.density_diffusion = "antuono" '
+                                   '(the default), "fourtakas" or "molteni"')
         return scene.numerics.delta
     if name == "fluid.viscosity":
         if not scene.numerics.laminar_viscosity and scene.damping is None:
