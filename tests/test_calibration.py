@@ -82,8 +82,9 @@ def synthetic_record(path, scene, alpha):
 def test_synthetic_record_recovers_alpha(tmp_path):
     """A record made by the simulator itself at alpha = 0.1 (dx = 0.05, 1.2 s): starting from
     alpha = 0.04 (2.5x off), 8 Adam steps on log alpha (with the truncated adjoint, two 0.6 s
-    segments) recover it within 10 % (measured 0.0977 at the best iterate)."""
-    scene = coarse(**{"run.duration": 1.2})
+    segments) recover it within 10 % (measured 0.0977 at the best iterate). Without density
+    diffusion, as measured (the gradient through it: the central-difference test)."""
+    scene = coarse(**{"run.duration": 1.2, "numerics.density_diffusion": "none"})
     csv = synthetic_record(tmp_path, scene, 0.1)
     out = tmp_path / "cal"
     res = calibrate(scene, record=csv, params=["numerics.alpha=0.04"], window=(0.0, 1.2),

@@ -110,7 +110,8 @@ def test_calibration_blow_up_stops_with_the_run_message(tmp_path):
 SWEEP_SETS = ["--set", "numerics.dx=0.04", "--set", "run.duration=0.8",
               "--set", "numerics.dt=0.0002", "--set", 'numerics.dtype="float32"',
               "--set", "run.checkpoint_interval=0.2", "--set", "run.snapshot_interval=0.4",
-              "--set", "sweep.surge.amplitude=[0.005, 0.01, 0.02]"]
+              "--set", "sweep.surge.amplitude=[0.005, 0.01, 0.02]",
+              "--set", 'numerics.density_diffusion="none"']   # (the engine, not the physics)
 
 
 def _sweep_cli(*args, wait=True):

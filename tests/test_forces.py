@@ -64,8 +64,9 @@ def test_equation_of_state_round_trip_and_sound_speed():
     assert float(pressure_from_density(jnp.asarray(1000.0), params)) == 0.0
 
 
-@pytest.mark.parametrize("balsara", [False, True])
-def test_shared_pair_geometry_equals_separate_passes(balsara):
+@pytest.mark.parametrize("balsara,diffusion", [(False, "none"), (True, "none"),
+                                               (False, "antuono")])
+def test_shared_pair_geometry_equals_separate_passes(balsara, diffusion):
     """The step evaluates the pair geometry once for continuity (7) and momentum (8); the rates
     must equal those of each pass gathering and evaluating the kernel on its own (float64,
     same operations: equal to 1e-12 relative). Run on a sloshing state with walls in range."""
@@ -75,7 +76,8 @@ def test_shared_pair_geometry_equals_separate_passes(balsara):
     from jaxslosh.sph.integrate import make_system
 
     scene = make_scene(surge={"amplitude": 0.02, "frequency_ratio": 1.0},
-                       numerics={"dx": 0.04, "balsara": balsara})
+                       numerics={"dx": 0.04, "balsara": balsara,
+                                 "density_diffusion": diffusion})
     sys = make_system(scene)
     state, nbrs = sys.init()
     step = jax.jit(lambda s, nb: sys.step(s, nb)[:2])
