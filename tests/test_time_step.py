@@ -47,7 +47,8 @@ def test_velocities_converge_at_second_order(refinement):
     """Second order without density diffusion. With it, the diffusion D(rho^n) enters the
     first-order density drift and relaxes the density at a rate ~ delta c0 / h, which carries
     that first-order error into the velocities: measured errors 0.091, 0.040, 0.017 mm/s
-    (order 1.2-1.3), each 8x below the undiffused step's, whose density noise it smooths."""
+    (order 1.2-1.3), 3-8x below the undiffused step's (0.77, 0.19, 0.051 mm/s), whose density
+    noise it smooths."""
     diffusion, (*runs, (_, v_ref)) = refinement
     errors = [float(np.max(np.abs(v - v_ref))) for _, v in runs]
     assert errors[0] < 2e-3                        # m/s: already small at the limit

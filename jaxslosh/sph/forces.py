@@ -25,12 +25,14 @@ from jaxslosh.sph.kernels import kernel_gradient_factor
 __all__ = ["SPHParams", "PairGeometry", "pair_geometry", "pressure_from_density",
            "density_from_pressure", "sound_speed_at", "velocity_gradients", "continuity_rate",
            "density_diffusion_rate", "pair_density_difference",
-           "renormalized_density_gradient", "DENSITY_DIFFUSION",
+           "renormalized_density_gradient", "DENSITY_DIFFUSION", "HYDROSTATIC_DIFFUSION",
            "momentum_rate", "momentum_coefficients", "pair_sum",
            "balsara_switch"]
 
 GAMMA = 7.0  # Tait exponent, eq. (16)
 DENSITY_DIFFUSION = ("none", "molteni", "fourtakas", "antuono")
+# The forms that take the pair's hydrostatic density step off (pair_density_difference).
+HYDROSTATIC_DIFFUSION = ("fourtakas", "antuono")
 # Below this determinant of the renormalisation matrix M_i (1 for a full kernel support, about
 # 0.5 at a flat free surface) the neighbourhood is too sparse to renormalise (a splash
 # particle): its density gradient is taken as zero there (the Molteni form for that row).
@@ -160,7 +162,7 @@ def pair_density_difference(pairs: PairGeometry, rho_i, rho_j, force_ij, params:
     i, j, as rho_j - rho_i is.
     """
     diff = rho_j - rho_i[:, None]
-    if params.density_diffusion in ("fourtakas", "antuono"):
+    if params.density_diffusion in HYDROSTATIC_DIFFUSION:
         rho_m = 0.5 * (rho_j + rho_i[:, None])
         c2 = params.c0**2 * (rho_m / params.rho0) ** (int(GAMMA) - 1)   # integer power: no exp/log
         f_dot_r = -jnp.sum(force_ij * pairs.dr, axis=-1)                       # f . r_ji

@@ -52,6 +52,7 @@ from jaxslosh.sph import particles
 from jaxslosh.sph.boundaries import sensor_pressure
 from jaxslosh.sph.energy import EnergyTally, power_terms
 from jaxslosh.sph.forces import (
+    HYDROSTATIC_DIFFUSION,
     SPHParams,
     balsara_switch,
     continuity_rate,
@@ -145,8 +146,8 @@ class SPHSystem:
         with the tank (v = 0 in its frame). Positions and velocities of the neighbours are
         fetched in one gather of (x, z, vx, vz) rows; given the fluid ``density`` (Nf,) and
         with density diffusion on, the same gather fetches the neighbours' (rho, m) as
-        ``thermo`` (Nf, K, 2) (wall slots (1, 0); else None), which the diffusion needs
-        (one gather instead of two: measured -0.1 ms of 2.3 per step at dx = 0.02)."""
+        ``thermo`` (Nf, K, 2) (wall slots (1, 0); else None), which the diffusion needs:
+        one gather instead of two."""
         nf, nw = self.n_fluid, self.n_wall
         idx_f = idx[:nf]
         mask = idx_f < nf + nw
@@ -187,7 +188,7 @@ class SPHSystem:
         # (rho, m) of the neighbours, wall slots masked out: gathered with the kinematics
         rho_j = thermo[..., 0]
         force = None
-        if params.density_diffusion in ("fourtakas", "antuono"):
+        if params.density_diffusion in HYDROSTATIC_DIFFUSION:
             # The body force at each pair's midpoint (uniform without pitch: one per row).
             motion = self.motion if motion is None else motion
             t = self.time_of(jnp.zeros((), jnp.int32) if step is None else step)
