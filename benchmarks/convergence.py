@@ -5,6 +5,9 @@ The reference scene is configs/small_amplitude.toml (l = 1.73 m, d = 0.6 m, surg
 modal theory is the answer. For each variant of the method and each dx this measures:
 
 - ``relative_rms``: RMS(SPH - linear) / RMS(linear) over the whole run, the chart's figure;
+- ``relative_rms_second_order``: RMS(SPH - second-order theory) / RMS(linear): second-order
+  theory itself differs from linear by 1.94 % on this scene (its bound harmonics and set-down),
+  so below about 2 % the comparison with linear theory measures the nonlinearity, not SPH;
 - ``offset_mm``: the mean of SPH - linear (a level error of the probe);
 - ``lag_s``: the time shift of the SPH series that best fits linear theory (> 0: SPH late),
   and ``relative_rms_after_lag``: what is left once it is removed;
@@ -56,6 +59,8 @@ VARIANTS = {
     "settled_antuono": {"numerics.settle": 1.0, "numerics.density_diffusion": "antuono"},
     "settled_antuono_alpha0.002": {"numerics.settle": 1.0, "numerics.alpha": 0.002,
                                    "numerics.density_diffusion": "antuono"},
+    "settled_antuono_alpha0": {"numerics.settle": 1.0, "numerics.alpha": 0.0,
+                               "numerics.density_diffusion": "antuono"},
 }
 
 
@@ -70,15 +75,19 @@ def forced(dx: float, variant: str, out: Path) -> dict:
     sph = _run(scene, out / f"{variant}_{dx}")
     wall = time.perf_counter() - t0
     lin = _run(scene.replace(model="linear"), out / f"linear_{dx}")
+    second = _run(scene.replace(model="second_order"), out / f"second_order_{dx}")
     t, e, ref = sph.probe_time, sph.elevation[:, 0], lin.elevation[:, 0]
     norm = math.sqrt(np.mean(ref**2))
+    e2 = second.elevation[:, 0]
     lags = np.linspace(-0.05, 0.05, 201)
     shifted = [np.sqrt(np.mean((np.interp(t + lag, t, e) - ref) ** 2)) for lag in lags]
     best = int(np.argmin(shifted))
     return dict(case="forced", variant=variant, dx=dx,
                 relative_rms=float(math.sqrt(np.mean((e - ref) ** 2)) / norm),
                 offset_mm=float(np.mean(e - ref) * 1e3), lag_s=float(lags[best]),
-                relative_rms_after_lag=float(shifted[best] / norm), wall_s=round(wall, 1))
+                relative_rms_after_lag=float(shifted[best] / norm),
+                relative_rms_second_order=float(math.sqrt(np.mean((e - e2) ** 2)) / norm),
+                wall_s=round(wall, 1))
 
 
 def still(dx: float, variant: str, out: Path) -> dict:

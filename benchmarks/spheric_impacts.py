@@ -4,8 +4,10 @@ measured record and the 100-run scatter band.
 Runs configs/spheric_test10_lateral_water.toml (the tank driven by its measured roll record)
 over the whole record (8 s) with 1 ms outputs, so that sensor 1's every-step maximum and mean
 of each output interval are the experiment's 1 ms block max and block mean, for each dx,
-density-diffusion form and mach asked for. For the simulation and the record it reports, per
-impact (jaxslosh.studies.impacts, threshold 15 mbar, a plateau of at least 2 mbar after):
+density-diffusion form, mach and tank breadth asked for (``--breadth none``: without the
+front/back-wall boundary-layer damping of the scene's [damping] table, a purely 2D tank).
+For the simulation and the record it reports, per impact (jaxslosh.studies.impacts,
+threshold 15 mbar, an impact wets the wall: at least 2 mbar after it):
 arrival time, block-max peak, time above half the peak, impulse, plateau 0.1-0.2 s after;
 the pre-impact swing; the RMS of the block-mean difference over the whole record; the run's
 wall time, max density error (liquid), spray particles and lost particles.
@@ -14,13 +16,14 @@ The 100-run band (Botia-Vera et al. 2010, jaxslosh/data/spheric_test10_README.md
 docs/img/spheric_impacts.png (record, simulation, band) with ``--plot``.
 
     python benchmarks/spheric_impacts.py [--dx 0.006] [--diffusion antuono] [--mach 0.035]
-        [--json FILE] [--out runs/spheric] [--plot docs/img/spheric_impacts.png]
-        [--duration 8.0] [--reuse]
+        [--breadth scene|none|B] [--json FILE] [--out runs/spheric]
+        [--plot docs/img/spheric_impacts.png] [--duration 8.0] [--reuse]
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import sys
 import time
 from pathlib import Path
@@ -59,19 +62,25 @@ def metrics(t, mean, peak) -> dict:
 
 
 def simulate(dx: float, diffusion: str, duration: float, out: Path, reuse: bool = False,
-             mach: float | None = None) -> tuple[dict, object]:
+             mach: float | None = None, breadth: str = "scene") -> tuple[dict, object]:
     over = {"numerics.dx": dx, "run.duration": duration, "run.output_interval": 0.001,
             "numerics.density_diffusion": diffusion}
     if mach is not None:
         over["numerics.mach"] = mach
+    if breadth == "none":
+        over["damping"] = None
+    elif breadth != "scene":
+        over["damping.breadth"] = float(breadth)
     scene = jaxslosh.load_scene(CONFIG, over)
-    run_dir = out / (f"{diffusion}_{dx}" + ("" if mach is None else f"_mach{mach:g}"))
+    run_dir = out / (f"{diffusion}_{dx}" + ("" if mach is None else f"_mach{mach:g}")
+                     + ("" if breadth == "scene" else f"_breadth_{breadth}"))
     if reuse and (run_dir / "results.h5").is_file():
         res = jaxslosh.load_results(run_dir)
         if res.status == "completed" and res.attrs.get("config_toml") == \
                 scene_to_toml(scene):
             row = _row(res, dx, diffusion, res.status, float(res.attrs["wall_time_s"]))
             return row, res
+        print(f"{run_dir}: not a completed run of this scene, running it", file=sys.stderr)
     t0 = time.perf_counter()
     try:
         res = jaxslosh.run(scene, out=run_dir, progress=False, plot=False)
@@ -84,7 +93,9 @@ def simulate(dx: float, diffusion: str, duration: float, out: Path, reuse: bool 
 
 def _row(res, dx: float, diffusion: str, status: str, wall: float) -> dict:
     t_rec, mean_rec, _ = measured()
+    damping = jaxslosh.scene_from_toml(res.attrs["config_toml"]).damping
     row = dict(case="simulation", dx=dx, density_diffusion=diffusion, status=status,
+               breadth_m=None if damping is None else damping.breadth,
                sound_speed=float(res.attrs["sound_speed"]),
                wall_s=round(wall, 1), simulated_s=float(res.sensor_time[-1]),
                n_fluid=int(res.attrs.get("n_fluid", 0)),
@@ -129,6 +140,9 @@ def main(argv=None) -> None:
     ap.add_argument("--duration", type=float, default=8.0)
     ap.add_argument("--mach", type=float, nargs="+", default=[None],
                     help="sqrt(g d) / c0 (default: the scene's 0.035, c0 = 27.3 m/s)")
+    ap.add_argument("--breadth", nargs="+", default=["scene"],
+                    help="the tank breadth of the boundary-layer damping: 'scene' (the "
+                    "scene's 0.062 m), 'none' (no [damping]: a 2D tank) or a value in m")
     ap.add_argument("--out", default="runs/spheric")
     ap.add_argument("--json")
     ap.add_argument("--plot")
@@ -142,16 +156,15 @@ def main(argv=None) -> None:
         t, mean, peak = measured()
         yield dict(case="record", **metrics(t, mean, peak),
                    band_mean_pa=BAND_MEAN.tolist(), band_sd_pa=BAND_SD.tolist())
-        for diffusion in args.diffusion:
-            for dx in args.dx:
-                for mach in args.mach:
-                    row, res = simulate(dx, diffusion, args.duration, out, args.reuse, mach)
-                    runs.append((f"dx {dx:g} {diffusion}"
-                                 + ("" if mach is None else f" mach {mach:g}"), res))
-                    inside = [bool(abs(p - m) <= s) for p, m, s in
-                              zip(row["peak_pa"], BAND_MEAN, BAND_SD, strict=False)]
-                    row["peaks_inside_band"] = inside
-                    yield row
+        for diffusion, dx, mach, breadth in itertools.product(args.diffusion, args.dx,
+                                                              args.mach, args.breadth):
+            row, res = simulate(dx, diffusion, args.duration, out, args.reuse, mach, breadth)
+            runs.append((f"dx {dx:g} {diffusion}" + ("" if mach is None else f" mach {mach:g}")
+                         + ("" if breadth == "scene" else f" breadth {breadth}"), res))
+            inside = [bool(abs(p - m) <= s) for p, m, s in
+                      zip(row["peak_pa"], BAND_MEAN, BAND_SD, strict=False)]
+            row["peaks_inside_band"] = inside
+            yield row
 
     report(rows(), args.json)
     if args.plot and runs:

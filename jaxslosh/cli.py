@@ -30,8 +30,9 @@
     jaxslosh docs [--out FILE] [--check]
         jaxslosh.scene.write_reference(FILE)          (the scene-key reference page)
     jaxslosh chart speed-accuracy [--out DIR] [--dx ...] [--small-dx ...] [--reference CONFIG]
-                   [--quiet]
-        jaxslosh.studies.chart.speed_accuracy(DIR, dx=..., small_dx=..., reference=CONFIG)
+                   [--impact-dx ...] [--quiet]
+        jaxslosh.studies.chart.speed_accuracy(DIR, dx=..., small_dx=..., reference=CONFIG,
+                                              impact_dx=...)
     jaxslosh calibrate CONFIG [--set k=v ...] [--record CSV] --param NAME[=START]
                        [--param ...] [--window T0 T1] [--iterations N] [--learning-rate LR]
                        [--segment S] [--out DIR] [--no-evaluate] [--quiet]
@@ -173,6 +174,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="SPH resolutions on the small-amplitude scene")
     ch.add_argument("--reference", default=None, metavar="CONFIG", help="scene of panel (c), "
                     "SPH against linear theory (default configs/small_amplitude.toml)")
+    ch.add_argument("--impact-dx", type=float, nargs="*", default=[0.008, 0.006, 0.004],
+                    help="SPH resolutions of panel (d), SPHERIC Test 10's impact pressure "
+                    "(none given: no panel d; 0.004 takes about 45 min on 2 cores)")
     ch.add_argument("--quiet", action="store_true")
     dc = sub.add_parser("docs", help="write the scene-key reference (docs/scenes.md) from the "
                         "declarations the validator uses")
@@ -244,14 +248,17 @@ def main(argv: list[str] | None = None) -> int:
             png, csv_path, rows, order = speed_accuracy(args.out, dx=tuple(args.dx),
                                                         small_dx=tuple(args.small_dx),
                                                         progress=not args.quiet,
-                                                        reference=args.reference)
+                                                        reference=args.reference,
+                                                        impact_dx=tuple(args.impact_dx))
             print(f"{'model':14s} {'dx':>6s} {'particles':>9s} {'wall s':>8s} {'RMS m':>8s} "
-                  f"{'corr':>6s} {'err/lin':>8s}")
+                  f"{'corr':>6s} {'err/lin':>8s} {'p RMS Pa':>9s} {'peak/sd':>7s}")
             for r in rows:
                 fmt = lambda v, f: (format(v, f) if v != "" else "")  # noqa: E731
                 print(f"{r['model']:14s} {fmt(r['dx'], 'g'):>6s} {r['particles']:9d} "
                       f"{r['wall_time_s']:8.1f} {fmt(r['rms_m'], '.4f'):>8s} "
-                      f"{fmt(r['correlation'], '.3f'):>6s} {fmt(r['error_vs_linear'], '.4f'):>8s}")
+                      f"{fmt(r['correlation'], '.3f'):>6s} {fmt(r['error_vs_linear'], '.4f'):>8s} "
+                      f"{fmt(r['block_mean_rms_pa'], '.1f'):>9s} "
+                      f"{fmt(r['peak_error_sd'], '.2f'):>7s}")
             print(f"observed order of convergence (small amplitude): {order:.2f}")
             print(f"wrote {png} and {csv_path}")
             return 0

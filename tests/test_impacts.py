@@ -67,6 +67,21 @@ def test_a_spike_on_a_dry_wall_is_not_an_impact_with_min_plateau():
                                                                                  rel=1e-3)
 
 
+def test_a_droplet_just_ahead_of_the_wave_is_not_an_impact():
+    """As the SPH run of SPHERIC Test 10 showed: a 6000 Pa droplet spike 0.15 s before the
+    second impact, the wall dry between them. The mean 0.1-0.2 s after the spike is the wave's
+    (so the plateau test alone lets it through and it hides the impact, 2000 Pa larger); the
+    wall is dry in the 0.1 s after it, so with min_plateau it is rejected."""
+    t, p = _synthetic()
+    p = np.maximum(p, 6000.0 * np.clip(1 - np.abs(t - 2.35) / 5e-4, 0, None))
+    tb, mean, peak = block_series(t, p, 1e-3)
+    plain = impact_metrics(tb, peak, threshold=1000.0)
+    assert [round(i.arrival, 2) for i in plain] == [1.0, 2.35, 4.0]
+    wets = impact_metrics(tb, peak, threshold=1000.0, min_plateau=200.0)
+    assert [i.arrival for i in wets] == pytest.approx([tk for tk, *_ in IMPACTS], abs=1e-3)
+    assert [i.peak for i in wets] == pytest.approx([pk for _, pk, *_ in IMPACTS], rel=0.01)
+
+
 def test_block_series_and_rms():
     t = np.arange(0, 0.01, 1e-4)                 # 10 blocks of 10 samples of a ramp
     tb, mean, peak = block_series(t, t, 1e-3)

@@ -392,9 +392,10 @@ class PressureRecord:
                                  "rises above this (required)", unit="Pa", lo=0, lo_open=True)
     separation: float = _f("float", 0.5, doc="least time between two impacts", unit="s",
                            lo=0, lo_open=True)
-    min_plateau: float = _f("float", 0.0, doc="an impact wets the wall: the mean pressure "
-                            "0.1-0.2 s after its peak is at least this (a droplet's spike on a "
-                            "dry wall is not an impact; 0: every peak counts)", unit="Pa", lo=0)
+    min_plateau: float = _f("float", 0.0, doc="an impact wets the wall: the pressure stays "
+                            "above this for half of the 0.1 s after its peak, and its mean "
+                            "0.1-0.2 s after is at least this (a droplet's spike on a dry wall "
+                            "is not an impact; 0: every peak counts)", unit="Pa", lo=0)
     band_mean: tuple[float, ...] = _f("floats", [], doc="mean peak of each impact over "
                                       "repeated runs (empty: unknown)", unit="Pa")
     band_sd: tuple[float, ...] = _f("floats", [], doc="standard deviation of each impact's "

@@ -14,6 +14,13 @@ theory is the reference: the RMS difference of the SPH probe series from linear 
 relative to the RMS of linear theory, against dx on log-log axes, with the observed order of
 convergence from a least-squares fit.
 
+Panel (d): configs/spheric_test10_lateral_water.toml (SPHERIC Test 10, the measured roll
+record, sensor 1) at each ``impact_dx``: wall time against the impact-pressure error, two
+measures: the RMS of the 1 ms block-mean series against the record (mbar), and each
+impact's peak (1 ms block max) against the 100-run band, |peak - band mean| / band sd
+averaged over the four impacts (below 1: inside the band on average; a missed impact counts
+as its band mean over its sd).
+
 Runs are kept under DIR/runs/ and reused when their results.h5 completed with the same
 resolved scene, so the chart can be re-drawn or extended without recomputing.
 """
@@ -52,9 +59,13 @@ def _run_cached(scene: Scene, out: Path, progress: bool):
 
 def speed_accuracy(out: str | Path = "runs/chart", dx=(0.04, 0.03, 0.02, 0.015, 0.01),
                    small_dx=(0.04, 0.03, 0.02, 0.015), progress: bool = True,
-                   reference: str | Path | None = None):
+                   reference: str | Path | None = None, impact_dx=(0.008, 0.006, 0.004),
+                   impact_overrides: dict | None = None):
     """Run (or reuse) every point, write the PNG and CSV; returns (png, csv, rows, order).
-    ``reference`` is the scene file of panel (c) (default configs/small_amplitude.toml)."""
+    ``reference`` is the scene file of panel (c) (default configs/small_amplitude.toml);
+    ``impact_dx`` the resolutions of panel (d), SPHERIC Test 10 (empty: no panel d; on 2
+    cores dx = 0.008 / 0.006 / 0.004 take about 5 / 10 / 45 minutes), ``impact_overrides``
+    further scene-key overrides of its scene (e.g. ``{"numerics.mach": 0.05}``)."""
     out = Path(out)
     rows = []
     falt = load_scene(_config("faltinsen_T1.3.toml"))
@@ -69,7 +80,8 @@ def speed_accuracy(out: str | Path = "runs/chart", dx=(0.04, 0.03, 0.02, 0.015, 
         rows.append(dict(panel="faltinsen", model=model, dx=d or "",
                          particles=int(res.attrs.get("n_fluid", 0)),
                          wall_time_s=float(res.attrs["wall_time_s"]), rms_m=m["rms"],
-                         correlation=m["correlation"], error_vs_linear=""))
+                         correlation=m["correlation"], error_vs_linear="",
+                         block_mean_rms_pa="", peak_error_sd=""))
     small_path = _config("small_amplitude.toml") if reference is None else Path(reference)
     small = load_scene(small_path, {"sweep": None})
     prefix = "small" if reference is None else small.name
@@ -86,7 +98,11 @@ def speed_accuracy(out: str | Path = "runs/chart", dx=(0.04, 0.03, 0.02, 0.015, 
         rows.append(dict(panel="small_amplitude", model="sph", dx=d,
                          particles=int(res.attrs.get("n_fluid", 0)),
                          wall_time_s=float(res.attrs["wall_time_s"]), rms_m="",
-                         correlation="", error_vs_linear=err))
+                         correlation="", error_vs_linear=err, block_mean_rms_pa="",
+                         peak_error_sd=""))
+    for d in impact_dx:
+        rows.append(_impact_point(d, out / "runs" / f"test10_dx{d:g}", progress,
+                                  impact_overrides or {}))
     order = float(np.polyfit(np.log(small_dx), np.log(errors), 1)[0]) if len(small_dx) > 1 \
         else math.nan
     out.mkdir(parents=True, exist_ok=True)
@@ -101,13 +117,32 @@ def speed_accuracy(out: str | Path = "runs/chart", dx=(0.04, 0.03, 0.02, 0.015, 
     return png, csv_path, rows, order
 
 
+def _impact_point(dx: float, out: Path, progress: bool, overrides: dict) -> dict:
+    """Panel (d)'s row: SPHERIC Test 10 at ``dx`` against its record
+    (:func:`jaxslosh.studies.impacts.compare_with_record`)."""
+    from jaxslosh.studies.impacts import compare_with_record
+
+    scene = load_scene(_config("spheric_test10_lateral_water.toml"),
+                       {**overrides, "numerics.dx": dx})
+    res = _run_cached(scene, out, progress)
+    comparison = compare_with_record(res)
+    misses = [abs((r["peak_pa"] if np.isfinite(r["peak_pa"]) else 0.0) - r["band_mean_pa"])
+              / r["band_sd_pa"] for r in comparison.rows]
+    return dict(panel="spheric_test10", model="sph", dx=dx,
+                particles=int(res.attrs.get("n_fluid", 0)),
+                wall_time_s=float(res.attrs["wall_time_s"]), rms_m="", correlation="",
+                error_vs_linear="", block_mean_rms_pa=comparison.block_mean_rms,
+                peak_error_sd=float(np.mean(misses)))
+
+
 def _draw(png: Path, rows, small_dx, errors, order, title: str) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.4))
+    impacts = [r for r in rows if r["panel"] == "spheric_test10"]
+    fig, axes = plt.subplots(1, 4 if impacts else 3, figsize=(20 if impacts else 15, 4.4))
     falt = [r for r in rows if r["panel"] == "faltinsen"]
     sph = [r for r in falt if r["model"] == "sph"]
     for ax, key, label in ((axes[0], "rms_m", "RMS error to record (m)"),
@@ -144,6 +179,27 @@ def _draw(png: Path, rows, small_dx, errors, order, title: str) -> Path:
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3, which="both")
+    if impacts:
+        ax = axes[3]
+        wall = [r["wall_time_s"] for r in impacts]
+        ax.plot(wall, [r["block_mean_rms_pa"] / 100 for r in impacts], "o-", color="C0",
+                label="block-mean RMS vs record (mbar)")
+        ax.set_ylabel("block-mean RMS (mbar)")
+        twin = ax.twinx()
+        twin.plot(wall, [r["peak_error_sd"] for r in impacts], "s--", color="C1",
+                  label="|peak - band mean| / sd (mean of 4)")
+        twin.axhline(1.0, color="C1", lw=0.6, ls=":")
+        twin.set_ylabel("peak error (band sd)")
+        for r in impacts:
+            ax.annotate(f"dx={r['dx']:g}", (r["wall_time_s"], r["block_mean_rms_pa"] / 100),
+                        fontsize=7, xytext=(4, 4), textcoords="offset points")
+        ax.set_xscale("log")
+        ax.set_xlabel("wall time (s), 2 CPU cores")
+        ax.set_title("(d) SPHERIC Test 10, sensor 1: impact pressure", fontsize=9)
+        lines = ax.get_legend_handles_labels()
+        more = twin.get_legend_handles_labels()
+        ax.legend(lines[0] + more[0], lines[1] + more[1], fontsize=7)
+        ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(png, dpi=110)
     plt.close(fig)

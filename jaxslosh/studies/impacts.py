@@ -62,15 +62,21 @@ def block_series(t, p, block: float = 1e-3):
 
 def find_impacts(t, p, threshold: float, separation: float = 0.5, min_plateau: float = 0.0,
                  plateau_window: tuple[float, float] = (0.1, 0.2)) -> np.ndarray:
-    """Indices of the impacts: samples above ``threshold`` (Pa) that wet the wall (the mean
-    pressure over ``plateau_window`` (s) after them is at least ``min_plateau`` Pa) and are
-    the largest such within ``separation`` (s) before and after them (first of equal maxima).
-    With ``min_plateau`` > 0 a droplet's spike on a dry wall, with nothing after it, is not an
-    impact and does not hide the wave's impact that follows."""
+    """Indices of the impacts: samples above ``threshold`` (Pa) that wet the wall and are the
+    largest such within ``separation`` (s) before and after them (first of equal maxima).
+
+    Wetting the wall (with ``min_plateau`` > 0, Pa): the pressure stays at least
+    ``min_plateau`` for at least half of the WET_AFTER seconds after the peak (their median),
+    and its mean over ``plateau_window`` (s) after it is at least ``min_plateau`` too. A
+    droplet's spike on a dry wall, or a spray of them, is then not an impact and does not
+    hide the wave's impact that follows, whether that comes later than the plateau window (a
+    droplet 0.3 s ahead) or inside it (droplets 0.13-0.15 s ahead, as in the SPH run of
+    SPHERIC Test 10 at dx = 0.006: three spikes within 30 ms, then the wall dry for 60 ms)."""
     t, p = np.asarray(t, float), np.asarray(p, float)
     candidates = np.flatnonzero(p > threshold)
     if min_plateau > 0:
-        wets = [_plateau(t, p, i, plateau_window) >= min_plateau for i in candidates]
+        wets = [min(_wet_median(t, p, i), _plateau(t, p, i, plateau_window)) >= min_plateau
+                for i in candidates]
         candidates = candidates[np.asarray(wets, bool)]
     eligible = np.full(p.shape, -np.inf)
     eligible[candidates] = p[candidates]
@@ -80,6 +86,16 @@ def find_impacts(t, p, threshold: float, separation: float = 0.5, min_plateau: f
         if p[i] >= eligible[a:b + 1].max() and (not out or t[i] - t[out[-1]] > separation):
             out.append(int(i))
     return np.asarray(out, int)
+
+
+# The wall stays wet after an impact for at least this long (s): find_impacts.
+WET_AFTER = 0.1
+
+
+def _wet_median(t, p, i) -> float:
+    """The median of p over the WET_AFTER seconds after sample i (the peak left out)."""
+    after = (t > t[i]) & (t <= t[i] + WET_AFTER)
+    return float(np.median(p[after])) if after.any() else float("nan")
 
 
 def _plateau(t, p, i, window) -> float:
