@@ -116,7 +116,7 @@ def plot(runs, path: Path) -> None:
 
     t, mean, peak = measured()
     fig, ax = plt.subplots(figsize=(11, 4.2))
-    ax.plot(t, peak / 100, color="0.6", lw=0.8, label="record, 1 ms block max")
+    ax.plot(t, peak / 100, color="k", lw=1.0, zorder=5, label="record, 1 ms block max")
     for label, res in runs:
         ax.plot(res.sensor_time, res.peak_pressure[:, 0] / 100, lw=0.8,
                 label=f"SPH {label}, 1 ms block max")
