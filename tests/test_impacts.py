@@ -10,6 +10,7 @@ from jaxslosh.engine.program import case_inputs
 from jaxslosh.sph.probes import face_nodes
 from jaxslosh.studies.impacts import (
     block_series,
+    find_impacts,
     impact_metrics,
     pre_impact_swing,
     series_rms,
@@ -80,6 +81,17 @@ def test_a_droplet_just_ahead_of_the_wave_is_not_an_impact():
     wets = impact_metrics(tb, peak, threshold=1000.0, min_plateau=200.0)
     assert [i.arrival for i in wets] == pytest.approx([tk for tk, *_ in IMPACTS], abs=1e-3)
     assert [i.peak for i in wets] == pytest.approx([pk for _, pk, *_ in IMPACTS], rel=0.01)
+
+
+def test_a_peak_without_a_plateau_window_is_not_an_impact_with_min_plateau():
+    """A wet-looking peak 0.09 s before the series ends: its plateau window (0.1-0.2 s after)
+    holds no sample, so with min_plateau the wall cannot be shown wet and it is not counted
+    (a nan plateau must not pass the test); without min_plateau it is an impact."""
+    t = np.arange(0.0, 0.94, 1e-3)
+    p = np.where(t > 0.85, 500.0, 0.0)
+    p[850] = 3000.0
+    assert find_impacts(t, p, 1000.0).tolist() == [850]
+    assert find_impacts(t, p, 1000.0, min_plateau=200.0).tolist() == []
 
 
 def test_block_series_and_rms():

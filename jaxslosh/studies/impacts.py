@@ -75,8 +75,10 @@ def find_impacts(t, p, threshold: float, separation: float = 0.5, min_plateau: f
     t, p = np.asarray(t, float), np.asarray(p, float)
     candidates = np.flatnonzero(p > threshold)
     if min_plateau > 0:
-        wets = [min(_wet_median(t, p, i), _plateau(t, p, i, plateau_window)) >= min_plateau
-                for i in candidates]
+        # Two comparisons, not min() of the two: min(x, nan) is x, and a peak too near the
+        # end of the series for a plateau (nan) must not count as wetting the wall.
+        wets = [_wet_median(t, p, i) >= min_plateau
+                and _plateau(t, p, i, plateau_window) >= min_plateau for i in candidates]
         candidates = candidates[np.asarray(wets, bool)]
     eligible = np.full(p.shape, -np.inf)
     eligible[candidates] = p[candidates]
