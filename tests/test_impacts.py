@@ -51,36 +51,26 @@ def test_impact_metrics_of_known_impacts():
     assert pre_impact_swing(tb, peak, threshold=1000.0) == pytest.approx(350.0, rel=1e-3)
 
 
-def test_a_spike_on_a_dry_wall_is_not_an_impact_with_min_plateau():
-    """A 5000 Pa, 1 ms spike with nothing after it 0.3 s before the second impact (a droplet
-    on the dry wall): without min_plateau it is the largest peak within the separation and
-    hides that impact; with min_plateau = 200 Pa (the impacts' plateaus are 400-600 Pa) the
-    three impacts are found as without the spike, and the swing is unchanged."""
+@pytest.mark.parametrize("spike_time,spike_peak", [(2.2, 5000.0), (2.35, 6000.0)],
+                         ids=["droplet_0.3s_ahead", "droplet_0.15s_ahead"])
+def test_a_spike_on_a_dry_wall_is_not_an_impact_with_min_plateau(spike_time, spike_peak):
+    """A 1 ms spike with the wall dry after it (a droplet) before the second impact: without
+    min_plateau it is the largest peak within the separation and hides that impact; with
+    min_plateau = 200 Pa (the impacts' plateaus are 400-600 Pa) the three impacts are found
+    as without the spike, and the swing is unchanged. 0.3 s ahead, the mean 0.1-0.2 s after
+    the spike is the dry wall's; 0.15 s ahead (as the SPH run of SPHERIC Test 10 showed) it
+    is the wave's own plateau, so the plateau test alone lets it through and only the wall
+    dry in the 0.1 s after it rejects it."""
     t, p = _synthetic()
-    p = np.maximum(p, 5000.0 * np.clip(1 - np.abs(t - 2.2) / 5e-4, 0, None))
+    p = np.maximum(p, spike_peak * np.clip(1 - np.abs(t - spike_time) / 5e-4, 0, None))
     tb, mean, peak = block_series(t, p, 1e-3)
     plain = impact_metrics(tb, peak, threshold=1000.0)
-    assert [round(i.arrival, 1) for i in plain] == [1.0, 2.2, 4.0]
+    assert [round(i.arrival, 2) for i in plain] == [1.0, spike_time, 4.0]
     wets = impact_metrics(tb, peak, threshold=1000.0, min_plateau=200.0)
     assert [i.arrival for i in wets] == pytest.approx([tk for tk, *_ in IMPACTS], abs=1e-3)
     assert [i.peak for i in wets] == pytest.approx([pk for _, pk, *_ in IMPACTS], rel=0.01)
     assert pre_impact_swing(tb, peak, 1000.0, min_plateau=200.0) == pytest.approx(350.0,
                                                                                  rel=1e-3)
-
-
-def test_a_droplet_just_ahead_of_the_wave_is_not_an_impact():
-    """As the SPH run of SPHERIC Test 10 showed: a 6000 Pa droplet spike 0.15 s before the
-    second impact, the wall dry between them. The mean 0.1-0.2 s after the spike is the wave's
-    (so the plateau test alone lets it through and it hides the impact, 2000 Pa larger); the
-    wall is dry in the 0.1 s after it, so with min_plateau it is rejected."""
-    t, p = _synthetic()
-    p = np.maximum(p, 6000.0 * np.clip(1 - np.abs(t - 2.35) / 5e-4, 0, None))
-    tb, mean, peak = block_series(t, p, 1e-3)
-    plain = impact_metrics(tb, peak, threshold=1000.0)
-    assert [round(i.arrival, 2) for i in plain] == [1.0, 2.35, 4.0]
-    wets = impact_metrics(tb, peak, threshold=1000.0, min_plateau=200.0)
-    assert [i.arrival for i in wets] == pytest.approx([tk for tk, *_ in IMPACTS], abs=1e-3)
-    assert [i.peak for i in wets] == pytest.approx([pk for _, pk, *_ in IMPACTS], rel=0.01)
 
 
 def test_a_peak_without_a_plateau_window_is_not_an_impact_with_min_plateau():
