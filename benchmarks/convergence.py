@@ -28,8 +28,13 @@ The observed order between successive dx is printed per variant. Writes one JSON
 (``--json`` collects them; docs/convergence.json holds the first three,
 docs/convergence_diffusion.json the last three).
 
+``--set KEY=VALUE`` (repeatable) adds scene overrides on top of every variant (for example
+``--set numerics.delta=0.05``); the rows then name the variant with them, e.g.
+"settled_antuono_alpha0+numerics.delta=0.05".
+
     python benchmarks/convergence.py [--dx 0.04 0.03 0.02 0.015] [--variants ...]
-        [--json docs/convergence.json] [--out runs/convergence] [--no-decay] [--no-still]
+        [--set KEY=VALUE ...] [--json docs/convergence.json] [--out runs/convergence]
+        [--no-decay] [--no-still]
 """
 
 from __future__ import annotations
@@ -62,6 +67,19 @@ VARIANTS = {
     "settled_antuono_alpha0": {"numerics.settle": 1.0, "numerics.alpha": 0.0,
                                "numerics.density_diffusion": "antuono"},
 }
+
+
+def _parse_set(items: list[str]) -> dict:
+    """``["numerics.delta=0.05", ...]`` as scene overrides (values read as TOML scalars)."""
+    import tomllib
+
+    over = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise SystemExit(f"--set {item!r}: expected KEY=VALUE, e.g. numerics.delta=0.05")
+        over[key.strip()] = tomllib.loads(f"v = {value.strip()}")["v"]
+    return over
 
 
 def _run(scene, out: Path):
@@ -162,9 +180,17 @@ def main(argv=None) -> None:
     ap.add_argument("--decay-dx", type=float, nargs="+", default=[0.04, 0.02])
     ap.add_argument("--no-decay", action="store_true")
     ap.add_argument("--no-still", action="store_true")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a scene override added to every variant (repeatable)")
     ap.add_argument("--json")
     ap.add_argument("--out")
     args = ap.parse_args(argv)
+    extra = _parse_set(args.set)
+    if extra:
+        suffix = "+" + "+".join(f"{k}={v}" for k, v in extra.items())
+        for v in args.variants:
+            VARIANTS[v + suffix] = {**VARIANTS[v], **extra}
+        args.variants = [v + suffix for v in args.variants]
     out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="convergence-"))
 
     def rows():

@@ -463,8 +463,12 @@ def _run(args) -> int:
                                 a.get("peak_pressure_time", []), strict=False):
             print(f"  sensor [{x:g}, {z:g}] m: peak {p:.1f} Pa at t = {t:.4f} s (every step)")
         if "energy_tank_work" in a:
+            corrections = "".join(
+                f", {label} {a[key]:.4g} J/m" for key, label in (
+                    ("energy_diffusion_work", "density diffusion"),
+                    ("energy_spray_work", "spray rule")) if a.get(key, 0.0) != 0.0)
             print(f"  energy: tank work {a['energy_tank_work']:.4g} J/m, dissipated "
-                  f"{a['energy_dissipation']:.4g} J/m, budget residual at most "
+                  f"{a['energy_dissipation']:.4g} J/m{corrections}, budget residual at most "
                   f"{a['energy_max_abs_residual']:.3g} J/m")
     if not args.no_plot:
         png, metrics = plot_results(out)

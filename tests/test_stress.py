@@ -56,8 +56,13 @@ def test_energy_budget_closes(resonance):
     # Artificial viscosity only dissipates: D(t) never decreases.
     assert np.all(np.diff(e["dissipation"]) >= -1e-9 * scale)
     assert e["dissipation"][-1] > 0
-    # With the compression energy, the budget closes up to the wall-particle model's
-    # exchange (pressure work against interpolated wall pressures, eq. 17): a few % here.
+    # The density diffusion (the default antuono form) only smooths: the compression energy
+    # it adds is negative, and it is booked apart from the residual.
+    assert e["diffusion_work"][-1] < 0
+    assert np.all(e["spray_work"] <= 0)
+    # With the compression energy and those two corrections, the budget closes up to the
+    # wall-particle model's exchange (pressure work against interpolated wall pressures,
+    # eq. 17): a few % here.
     assert np.abs(e["residual"]).max() < 0.1 * scale
 
 

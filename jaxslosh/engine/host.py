@@ -114,7 +114,8 @@ def complete_rows(sim: Simulation, rows: dict, first: dict) -> dict:
     mechanical = (at(rows, "kinetic") + at(rows, "potential")
                   - start("kinetic") - start("potential"))
     balance = mechanical - at(rows, "tank_work") + at(rows, "dissipation")
-    rows["energy/residual"] = balance + at(rows, "compression") - start("compression")
+    rows["energy/residual"] = (balance + at(rows, "compression") - start("compression")
+                               - at(rows, "diffusion_work") - at(rows, "spray_work"))
     rows["energy/integration_error"] = balance - at(rows, "pressure_work")
     return rows
 
@@ -137,7 +138,9 @@ def case_summary(sim: Simulation, series: dict[str, np.ndarray]) -> dict:
     if sim.system.energy_budget:
         summary.update(energy_max_abs_residual=float(np.max(np.abs(series["energy/residual"]))),
                        energy_tank_work=float(series["energy/tank_work"][-1]),
-                       energy_dissipation=float(series["energy/dissipation"][-1]))
+                       energy_dissipation=float(series["energy/dissipation"][-1]),
+                       energy_diffusion_work=float(series["energy/diffusion_work"][-1]),
+                       energy_spray_work=float(series["energy/spray_work"][-1]))
     return summary
 
 

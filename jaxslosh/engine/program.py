@@ -283,7 +283,9 @@ class Simulation:
             out.update({"energy/kinetic": kinetic, "energy/potential": potential,
                         "energy/compression": compression, "energy/tank_work": tally.tank_work,
                         "energy/dissipation": tally.dissipation,
-                        "energy/pressure_work": tally.pressure_work})
+                        "energy/pressure_work": tally.pressure_work,
+                        "energy/diffusion_work": tally.diffusion_work,
+                        "energy/spray_work": tally.spray_work})
         return out
 
     def advance_output(self, inputs: CaseInputs, state: SPHState, nbrs):

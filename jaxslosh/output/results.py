@@ -32,8 +32,8 @@ Layout (SI units; T output times, P probes, S sensors, Nf fluid and Nw wall part
                                (SPH only: the modal models write no health group)
     energy/<name>     (T,)     J/m, the energy budget of jaxslosh.sph.energy (SPH with
                                run.energy_budget): kinetic, potential, compression,
-                               tank_work, dissipation, pressure_work, residual,
-                               integration_error
+                               tank_work, dissipation, pressure_work, diffusion_work,
+                               spray_work, residual, integration_error
     snapshots/<k>/    position (Nf, 2) m, velocity (Nf, 2) m/s, density (Nf,) kg/m^3,
                       pressure (Nf,) Pa; attrs time (s), step
     xdmf/vertices     (Nf, 1) particle indices (the Polyvertex topology of results.xdmf)

@@ -31,9 +31,19 @@ the pressure forces between fluid particles is stored as compression energy,
 
 (Tait eq. 16, eps = rho / rho0 - 1, written without cancellation), while the pressure work
 against the fixed wall particles is not (the wall particles' pressure, eq. 17, is
-interpolated, not integrated): so
+interpolated, not integrated). Two corrections of the density change EC without any force:
+the density diffusion (delta-SPH, :func:`~jaxslosh.sph.forces.density_diffusion_rate`), which
+smooths the density and so (EC being convex in rho) takes compression energy out of the
+acoustic noise, and the spray rule (numerics.spray_ambient), which lifts a spray particle's
+density to rho0 and so frees the energy its tension stored (e has its minimum 0 at rho0).
+Their shares of EC's change are booked at every step (both < 0 as a rule),
 
-    residual = (KE + PE + EC)(t) - (KE + PE + EC)(0) - W_tank + D(t)
+    W_diffusion = sum_steps dt sum_i m_i [(p / rho^2)(rho_i^n) + (p / rho^2)(rho_i^{n+1})] / 2 D_i
+    W_spray     = sum_steps sum_i m_i [e(rho_i^{n+1}) - e(rho_i^{n+1,-})]
+
+(D_i the diffusion's density rate, rho^{n+1,-} the drifted density before the spray rule), so
+
+    residual = (KE + PE + EC)(t) - (KE + PE + EC)(0) - W_tank + D(t) - W_diffusion - W_spray
 
 measures the boundary treatment's energy error plus the time integration's, and stays small
 against W_tank and KE in a healthy run. The time integration's alone is
@@ -41,9 +51,10 @@ against W_tank and KE in a healthy run. The time integration's alone is
     integration_error = (KE + PE)(t) - (KE + PE)(0) - W_tank - W_pressure + D(t),
 
 zero for the semi-discrete equations (the first identity above), so it isolates the leap-frog
-error; residual - integration_error = EC(t) - EC(0) + W_pressure is the energy exchanged with
-the wall-particle model. W_tank, W_pressure and D are integrated at every step (trapezoidal
-rule); the energies are evaluated at the output times.
+error; residual - integration_error = EC(t) - EC(0) + W_pressure - W_diffusion - W_spray is
+the energy exchanged with the wall-particle model (plus the density drift's own time error).
+W_tank, W_pressure and D are integrated at every step (trapezoidal rule); the energies are
+evaluated at the output times.
 """
 
 from __future__ import annotations
@@ -54,14 +65,15 @@ import jax
 import jax.numpy as jnp
 
 from jaxslosh.motion import Motion
-from jaxslosh.sph.forces import SPHParams
+from jaxslosh.sph.forces import SPHParams, pressure_from_density
 
 __all__ = ["EnergyTally", "PowerTerms", "ENERGY_SERIES", "power_terms", "energies",
-           "compression_energy"]
+           "compression_energy", "specific_compression_energy", "density_correction_work"]
 
 # The series a run with an energy budget writes under energy/ in results.h5 (J/m).
 ENERGY_SERIES = ("kinetic", "potential", "compression", "tank_work", "dissipation",
-                 "pressure_work", "residual", "integration_error")
+                 "pressure_work", "diffusion_work", "spray_work", "residual",
+                 "integration_error")
 
 
 @jax.tree_util.register_dataclass
@@ -79,26 +91,33 @@ class PowerTerms:
 class EnergyTally:
     """Time integrals since t = 0 (J/m) and the powers at the current step (for the
     trapezoidal rule). Part of the :class:`~jaxslosh.sph.integrate.SPHState` of a run that keeps
-    an energy budget."""
+    an energy budget. ``diffusion_work`` and ``spray_work`` are the compression energy the
+    density diffusion and the spray rule have added (< 0: taken out), summed step by step
+    (module docstring)."""
 
     power: PowerTerms
     tank_work: jax.Array
     pressure_work: jax.Array
     dissipation: jax.Array
+    diffusion_work: jax.Array
+    spray_work: jax.Array
 
     @staticmethod
     def start(power: PowerTerms) -> EnergyTally:
         zero = jnp.zeros_like(power.tank)
-        return EnergyTally(power, zero, zero, zero)
+        return EnergyTally(power, zero, zero, zero, zero, zero)
 
-    def advance(self, power: PowerTerms, dt) -> EnergyTally:
-        """Add one step of length dt (s) by the trapezoidal rule."""
+    def advance(self, power: PowerTerms, dt, diffusion_work=0.0,
+                spray_work=0.0) -> EnergyTally:
+        """Add one step of length dt (s): the powers by the trapezoidal rule, and the step's
+        ``diffusion_work`` and ``spray_work`` (J/m, :func:`density_correction_work`)."""
         half = 0.5 * dt
         return EnergyTally(
             power,
             self.tank_work + half * (self.power.tank + power.tank),
             self.pressure_work + half * (self.power.pressure + power.pressure),
-            self.dissipation + half * (self.power.dissipation + power.dissipation))
+            self.dissipation + half * (self.power.dissipation + power.dissipation),
+            self.diffusion_work + diffusion_work, self.spray_work + spray_work)
 
 
 def _pitch_state(motion: Motion, t):
@@ -127,13 +146,44 @@ def power_terms(motion: Motion, t, wall_force, wall_moment, pressure_power,
                       pressure=pressure_power, dissipation=dissipation)
 
 
-def compression_energy(density, mass, params: SPHParams):
-    """EC = sum_i m_i e(rho_i) (J/m), the Tait internal energy (module docstring)."""
+def specific_compression_energy(density, params: SPHParams):
+    """e(rho) = int_rho0^rho p / rho'^2 drho' (J/kg), the Tait internal energy per unit mass
+    (module docstring; eq. 16), elementwise."""
     eps = density / params.rho0 - 1.0
     e2 = eps * eps
     poly = 15.0 + eps * (20.0 + eps * (15.0 + eps * (6.0 + eps)))
-    e = params.tait_b / params.rho0 * (e2 / (1.0 + eps) + e2 * poly / 6.0)
-    return jnp.sum(mass * e)
+    return params.tait_b / params.rho0 * (e2 / (1.0 + eps) + e2 * poly / 6.0)
+
+
+def compression_energy(density, mass, params: SPHParams):
+    """EC = sum_i m_i e(rho_i) (J/m), the Tait internal energy (module docstring)."""
+    return jnp.sum(mass * specific_compression_energy(density, params))
+
+
+def density_correction_work(mass, density_before, density_drifted, density_after,
+                            diffusion_rate, dt, params: SPHParams):
+    """One step's (W_diffusion, W_spray) in J/m (module docstring): the compression energy
+    the density diffusion added while the density drifted from ``density_before`` (rho^n) to
+    ``density_drifted`` (rho^{n+1,-}) with the diffusion's share ``diffusion_rate`` (Nf,)
+    kg/m^3/s of its rate (None: 0), by the trapezoidal rule in p / rho^2; and what the spray
+    rule added by lifting ``density_drifted`` to ``density_after`` (None: no spray rule, 0),
+    exactly, particle by particle (no difference of two large sums)."""
+    diffusion = 0.0
+    if diffusion_rate is not None:
+        def work_per_density(rho):                         # p / rho^2 (J m^3/kg^2)
+            return pressure_from_density(rho, params) / (rho * rho)
+
+        mean = 0.5 * (work_per_density(density_before) + work_per_density(density_drifted))
+        diffusion = dt * jnp.sum(mass * mean * diffusion_rate)
+    spray = 0.0
+    if density_after is not None:
+        # Only where the rule changed the density: elsewhere the two evaluations of e would
+        # differ by their float32 rounding (measured: +-1e-7 J/m per step, of either sign).
+        lifted = density_after != density_drifted
+        spray = jnp.sum(jnp.where(lifted, mass * (
+            specific_compression_energy(density_after, params)
+            - specific_compression_energy(density_drifted, params)), 0.0))
+    return diffusion, spray
 
 
 def energies(motion: Motion, t, position, velocity, density, mass, params: SPHParams):

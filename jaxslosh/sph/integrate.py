@@ -50,7 +50,7 @@ from jaxslosh.motion import Motion, body_force, make_motion
 from jaxslosh.scene import Scene
 from jaxslosh.sph import particles
 from jaxslosh.sph.boundaries import sensor_pressure
-from jaxslosh.sph.energy import EnergyTally, power_terms
+from jaxslosh.sph.energy import EnergyTally, density_correction_work, power_terms
 from jaxslosh.sph.forces import (
     HYDROSTATIC_DIFFUSION,
     SPHParams,
@@ -190,18 +190,28 @@ class SPHSystem:
         params.spray_ambient, the particles whose support is too sparse to renormalise
         (:func:`~jaxslosh.sph.forces.sparse_support`; from the same row sums as the antuono
         gradient when that form is on); None without it."""
+        continuity, diffusion, spray = self.density_rates(params, position, velocity, density,
+                                                          idx, pairs, step, motion)
+        return (continuity if diffusion is None else continuity + diffusion), spray
+
+    def density_rates(self, params: SPHParams, position, velocity, density, idx, pairs=None,
+                      step=None, motion: Motion | None = None):
+        """(continuity rate of eq. (7) (Nf,), density-diffusion rate (Nf,) or None without
+        it, spray (Nf,) bool or None) in kg/m^3/s: the two parts of
+        :meth:`density_rate_and_spray`'s rate, which the energy budget books apart (the
+        diffusion's change of the compression energy, :mod:`jaxslosh.sph.energy`)."""
         j, mask, geometry, thermo = (self.fluid_pairs(params, position, velocity, idx, density)
                                      if pairs is None else pairs)
         rate = continuity_rate(geometry, self._continuity_masses(density, j))
         if not params.needs_neighbour_density:
-            return rate, None
+            return rate, None, None
         nf, nw = self.n_fluid, self.n_wall
         fluid_j = mask & (j < nf)
         # (rho, m) of the neighbours, wall slots masked out: gathered with the kinematics
         rho_j = thermo[..., 0]
         volume_j = thermo[..., 1] / rho_j
         if params.density_diffusion == "none":
-            return rate, sparse_support(geometry, volume_j, fluid_j)
+            return rate, None, sparse_support(geometry, volume_j, fluid_j)
         force = None
         if params.density_diffusion in HYDROSTATIC_DIFFUSION:
             # The body force at each pair's midpoint (uniform without pitch: one per row).
@@ -221,9 +231,9 @@ class SPHSystem:
             gradient_j = jnp.concatenate([gradient, jnp.zeros((nw, 2), gradient.dtype)])[j]
         elif params.spray_ambient:
             sparse = sparse_support(geometry, volume_j, fluid_j)
-        rate = rate + density_diffusion_rate(geometry, difference, volume_j, fluid_j, params,
-                                             gradient, gradient_j)
-        return rate, (sparse if params.spray_ambient else None)
+        diffusion = density_diffusion_rate(geometry, difference, volume_j, fluid_j, params,
+                                           gradient, gradient_j)
+        return rate, diffusion, (sparse if params.spray_ambient else None)
 
     def acceleration(self, params: SPHParams, position, velocity, density, step, idx,
                      motion: Motion | None = None, pairs=None, parts: bool = False):
@@ -361,11 +371,14 @@ class SPHSystem:
         dt = jnp.asarray(self.dt, self.dtype)
         step = state.step + 1
         pairs = self.fluid_pairs(params, position, v_half, nbrs.idx, state.density)  # (7), (8)
-        drho, spray = self.density_rate_and_spray(params, position, v_half, state.density,
-                                                  nbrs.idx, pairs, step, motion)
-        density = state.density + dt * drho                              # drift (density)
+        continuity, diffusion, spray = self.density_rates(params, position, v_half,
+                                                          state.density, nbrs.idx, pairs, step,
+                                                          motion)
+        drho = continuity if diffusion is None else continuity + diffusion
+        drifted = state.density + dt * drho                              # drift (density)
+        density = drifted
         if spray is not None:
-            density = jnp.where(spray, jnp.maximum(density, params.rho0), density)
+            density = jnp.where(spray, jnp.maximum(drifted, params.rho0), drifted)
         acc = self.acceleration(params, position, v_half, density, step, nbrs.idx, motion,
                                 pairs, parts=self.energy_budget)
         if not self.energy_budget:
@@ -373,7 +386,11 @@ class SPHSystem:
                             spray=spray)
         acc, parts = acc
         velocity = v_half + 0.5 * dt * acc                               # kick
-        energy = state.energy.advance(self._power(motion, step, position, velocity, parts), dt)
+        diffusion_work, spray_work = density_correction_work(
+            self.fluid_mass, state.density, drifted, None if spray is None else density,
+            diffusion, dt, params)
+        energy = state.energy.advance(self._power(motion, step, position, velocity, parts), dt,
+                                      diffusion_work, spray_work)
         return SPHState(position, velocity, density, acc, drho, step, energy, spray)
 
     def settle(self, state: SPHState, nbrs, steps: int, rate: float):
