@@ -22,6 +22,9 @@ row, take every sensor's peak over the impact (its every-step maximum), then:
 - the coefficient of variation of the peaks over the wetted sensors (std / mean).
 
 Writes OUT/ceiling_noise.json (one row per run, with its impacts) and OUT/ceiling_noise.png.
+A run of the same scene with a longer run.duration already in OUT/<form> that has got at
+least ``--duration`` far, finished or not, is reused for its first ``--duration`` seconds
+(the same steps).
 
     python benchmarks/ceiling_noise.py [--out runs/ceiling_noise] [--diffusion none antuono]
         [--dx 0.01] [--duration 50] [--json docs/ceiling_noise.json]
@@ -30,6 +33,7 @@ Writes OUT/ceiling_noise.json (one row per run, with its impacts) and OUT/ceilin
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -39,6 +43,7 @@ import numpy as np
 
 import jaxslosh
 from jaxslosh.output.results import load_if_complete
+from jaxslosh.scene import scene_from_toml, scene_to_toml
 
 CONFIGS = Path(__file__).parents[1] / "configs"
 CEILING_Z = 1.05                                               # m, configs/stress/ceiling_50s
@@ -53,16 +58,43 @@ def sensor_positions() -> list[list[float]]:
             + WALL_SENSORS)
 
 
-def _run(out: Path, overrides: dict):
+def _longer_run(out: Path, scene) -> Path | None:
+    """``out``'s results.h5 if it holds a run of ``scene`` save for a longer run.duration (its
+    first ``scene.run.duration`` seconds are then this run's, step for step) that has got at
+    least that far, finished or not; else None."""
+    path = out / "results.h5"
+    try:
+        with h5py.File(path, "r", locking=False) as f:
+            text = f.attrs.get("config_toml")
+            reached = float(f["sensors/time"][-1]) if f["sensors/time"].size else 0.0
+    except (OSError, KeyError):
+        return None
+    if not text:
+        return None
+    other = scene_from_toml(text)
+    same = dataclasses.replace(other, run=dataclasses.replace(other.run,
+                                                              duration=scene.run.duration))
+    if scene_to_toml(same) != scene_to_toml(scene):
+        return None
+    return path if reached >= scene.run.duration - 1e-9 else None
+
+
+def _run(out: Path, overrides: dict) -> Path:
+    """The results.h5 of the 50 s case with ``overrides``: reused when ``out`` holds it (or a
+    longer run of it that has got this far), else run."""
     scene = jaxslosh.load_scene(CONFIGS / "stress" / "ceiling_50s.toml", overrides)
     done = load_if_complete(out, scene)
     if done is not None:
         print(f"{out}: reusing", flush=True)
-        return done
+        return done.path
+    longer = _longer_run(out, scene)
+    if longer is not None:
+        print(f"{out}: reusing the first {scene.run.duration:g} s of a longer run", flush=True)
+        return longer
     t0 = time.perf_counter()
     res = jaxslosh.run(scene, out=out, progress=False, plot=False)
     print(f"{out}: {time.perf_counter() - t0:.0f} s", flush=True)
-    return res
+    return res.path
 
 
 def impacts(peak: np.ndarray, t: np.ndarray, threshold: float, merge: float = 0.2):
@@ -94,12 +126,15 @@ def neighbour_spread(peaks: np.ndarray, threshold: float) -> tuple[float, float]
     return float(np.sqrt(np.mean(departure**2)) / mean), float(peaks[wet].std() / mean)
 
 
-def analyse(path: Path, threshold: float) -> dict:
-    """The report row of one completed run."""
+def analyse(path: Path, threshold: float, until: float) -> dict:
+    """The report row of one run over its first ``until`` seconds."""
     with h5py.File(path, "r", locking=False) as f:
         t = f["sensors/time"][()]
-        peak = f["sensors/peak_pressure"][()]
+        keep = t <= until + 1e-9
+        t = t[keep]
+        peak = f["sensors/peak_pressure"][()][keep]
         position = f["sensors/position"][()]
+        health = {k: f["health"][k][()][keep] for k in ("max_density_error", "particles_lost")}
         attrs = dict(f.attrs)
     rows = {"left": np.flatnonzero(np.isclose(position[:, 1], CEILING_Z) & (position[:, 0] < 0.5)),
             "right": np.flatnonzero(np.isclose(position[:, 1], CEILING_Z) & (position[:, 0] > 1.2))}
@@ -120,9 +155,9 @@ def analyse(path: Path, threshold: float) -> dict:
     big = np.array([r["peak_pa"] for r in found], float)
     ok = np.isfinite(spreads)
     return dict(
-        wall_time_s=float(attrs["wall_time_s"]), steps=int(attrs["steps"]),
-        max_density_error=float(attrs["max_density_error"]),
-        max_particles_lost=int(attrs["max_particles_lost"]), threshold_pa=threshold,
+        simulated_s=float(t[-1]), run_status=str(attrs.get("status", "")),
+        max_density_error=float(health["max_density_error"].max()),
+        max_particles_lost=int(health["particles_lost"].max()), threshold_pa=threshold,
         impacts=len(found), impacts_with_3_wet=int(ok.sum()),
         largest_peak_pa=float(big.max()) if big.size else 0.0,
         median_peak_pa=float(np.median(big)) if big.size else 0.0,
@@ -175,8 +210,8 @@ def main() -> None:
         over = {"numerics.dx": args.dx, "run.duration": args.duration,
                 "numerics.density_diffusion": form, "sensors.positions": sensor_positions(),
                 "sensors.peak_every_step": True}
-        res = _run(out / form, over)
-        row = dict(density_diffusion=form, **analyse(res.path, args.threshold))
+        path = _run(out / form, over)
+        row = dict(density_diffusion=form, **analyse(path, args.threshold, args.duration))
         print(json.dumps({k: v for k, v in row.items() if k != "impact_list"}), flush=True)
         rows.append(row)
     text = json.dumps(rows, indent=1)
