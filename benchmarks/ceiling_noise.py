@@ -21,7 +21,9 @@ row, take every sensor's peak over the impact (its every-step maximum), then:
   about 1.22 s;
 - the coefficient of variation of the peaks over the wetted sensors (std / mean).
 
-Writes OUT/ceiling_noise.json (one row per run, with its impacts) and OUT/ceiling_noise.png.
+Writes OUT/ceiling_noise.json (one row per run, with its impacts; where a run stopped on a
+health check, one more row per run over the window every run reached) and
+OUT/ceiling_noise.png.
 A run of the same scene with a longer run.duration already in OUT/<form> that has got at
 least ``--duration`` far, finished or not, is reused for its first ``--duration`` seconds
 (the same steps).
@@ -59,13 +61,15 @@ def sensor_positions() -> list[list[float]]:
 
 
 def _longer_run(out: Path, scene) -> Path | None:
-    """``out``'s results.h5 if it holds a run of ``scene`` save for a longer run.duration (its
-    first ``scene.run.duration`` seconds are then this run's, step for step) that has got at
-    least that far, finished or not; else None."""
+    """``out``'s results.h5 if it holds a run of ``scene``, or of it save for a longer
+    run.duration (its first ``scene.run.duration`` seconds are then this run's, step for
+    step), that has got at least that far, finished or not, or that stopped on a health check
+    before (a run that stops again at the same step need not be repeated); else None."""
     path = out / "results.h5"
     try:
         with h5py.File(path, "r", locking=False) as f:
             text = f.attrs.get("config_toml")
+            stopped = str(f.attrs.get("status", "")).startswith("failed")
             reached = float(f["sensors/time"][-1]) if f["sensors/time"].size else 0.0
     except (OSError, KeyError):
         return None
@@ -76,12 +80,14 @@ def _longer_run(out: Path, scene) -> Path | None:
                                                               duration=scene.run.duration))
     if scene_to_toml(same) != scene_to_toml(scene):
         return None
-    return path if reached >= scene.run.duration - 1e-9 else None
+    return path if stopped or reached >= scene.run.duration - 1e-9 else None
 
 
 def _run(out: Path, overrides: dict) -> Path:
     """The results.h5 of the 50 s case with ``overrides``: reused when ``out`` holds it (or a
-    longer run of it that has got this far), else run."""
+    longer run of it that has got this far, or one that stopped), else run. A run that stops
+    on a health check (jaxslosh.SimulationError) keeps what it wrote; it is analysed as far
+    as it got, and its stop is part of the report."""
     scene = jaxslosh.load_scene(CONFIGS / "stress" / "ceiling_50s.toml", overrides)
     done = load_if_complete(out, scene)
     if done is not None:
@@ -89,12 +95,15 @@ def _run(out: Path, overrides: dict) -> Path:
         return done.path
     longer = _longer_run(out, scene)
     if longer is not None:
-        print(f"{out}: reusing the first {scene.run.duration:g} s of a longer run", flush=True)
+        print(f"{out}: reusing a run of this scene that got this far or stopped", flush=True)
         return longer
     t0 = time.perf_counter()
-    res = jaxslosh.run(scene, out=out, progress=False, plot=False)
+    try:
+        jaxslosh.run(scene, out=out, progress=False, plot=False)
+    except jaxslosh.SimulationError as stop:
+        print(f"{out}: stopped: {stop}", flush=True)
     print(f"{out}: {time.perf_counter() - t0:.0f} s", flush=True)
-    return res.path
+    return out / "results.h5"
 
 
 def impacts(peak: np.ndarray, t: np.ndarray, threshold: float, merge: float = 0.2):
@@ -111,19 +120,22 @@ def impacts(peak: np.ndarray, t: np.ndarray, threshold: float, merge: float = 0.
     return [tuple(f) for f in found]
 
 
-def neighbour_spread(peaks: np.ndarray, threshold: float) -> tuple[float, float]:
-    """(spread between neighbours, coefficient of variation) of one impact's peaks along a
-    row of equally spaced sensors (``peaks`` (S,), Pa), both relative to the mean peak of the
-    sensors above ``threshold`` (see the module doc). NaN where fewer than 3 are above."""
+def neighbour_spread(peaks: np.ndarray, threshold: float) -> tuple[float, float, float]:
+    """(spread between neighbours, coefficient of variation, the spread in Pa) of one impact's
+    peaks along a row of equally spaced sensors (``peaks`` (S,), Pa), the first two relative
+    to the mean peak of the sensors above ``threshold`` (see the module doc). NaN where fewer
+    than 3 are above."""
     wet = peaks > threshold
+    nan = float("nan")
     if wet.sum() < 3:
-        return float("nan"), float("nan")
+        return nan, nan, nan
     mean = peaks[wet].mean()
     inner = np.flatnonzero(wet[1:-1] & wet[:-2] & wet[2:]) + 1      # wet with both neighbours
     if inner.size == 0:
-        return float("nan"), float(peaks[wet].std() / mean)
+        return nan, float(peaks[wet].std() / mean), nan
     departure = peaks[inner] - 0.5 * (peaks[inner - 1] + peaks[inner + 1])
-    return float(np.sqrt(np.mean(departure**2)) / mean), float(peaks[wet].std() / mean)
+    rms = float(np.sqrt(np.mean(departure**2)))
+    return rms / mean, float(peaks[wet].std() / mean), rms
 
 
 def analyse(path: Path, threshold: float, until: float) -> dict:
@@ -143,12 +155,13 @@ def analyse(path: Path, threshold: float, until: float) -> dict:
         x = position[cols, 0]
         for first, last in impacts(peak[:, cols], t, threshold):
             p = peak[first:last + 1][:, cols].max(axis=0)
-            spread, cv = neighbour_spread(p, threshold)
+            spread, cv, spread_pa = neighbour_spread(p, threshold)
             k = int(np.argmax(p))
             found.append(dict(side=side, time_s=float(t[first + int(np.argmax(
                 peak[first:last + 1][:, cols].max(axis=1)))]), peak_pa=float(p[k]),
                 peak_x_m=float(x[k]), wet_sensors=int((p > threshold).sum()),
-                neighbour_spread=spread, cv=cv, peaks_pa=p.round(1).tolist()))
+                neighbour_spread=spread, neighbour_spread_pa=spread_pa, cv=cv,
+                peaks_pa=p.round(1).tolist()))
     found.sort(key=lambda r: r["time_s"])
     spreads = np.array([r["neighbour_spread"] for r in found], float)
     cvs = np.array([r["cv"] for r in found], float)
@@ -163,6 +176,9 @@ def analyse(path: Path, threshold: float, until: float) -> dict:
         median_peak_pa=float(np.median(big)) if big.size else 0.0,
         median_neighbour_spread=float(np.median(spreads[ok])) if ok.any() else float("nan"),
         median_cv=float(np.median(cvs[ok])) if ok.any() else float("nan"),
+        median_neighbour_spread_pa=float(np.median(
+            [r["neighbour_spread_pa"] for r in found if np.isfinite(r["neighbour_spread_pa"])]
+            or [float("nan")])),
         impact_list=found)
 
 
@@ -173,9 +189,10 @@ def _plot(png: Path, rows: list[dict]) -> None:
     import matplotlib.pyplot as plt
 
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4))
-    for r in rows:
+    for r in (r for r in rows if r["window"] == "run"):
         imp = [i for i in r["impact_list"] if np.isfinite(i["neighbour_spread"])]
-        label = r["density_diffusion"]
+        label = r["density_diffusion"] + ("" if r["run_status"] == "completed" else
+                                          f" (to {r['simulated_s']:.1f} s)")
         ax.plot([i["time_s"] for i in r["impact_list"]],
                 [i["peak_pa"] / 1e3 for i in r["impact_list"]], "o", ms=3, label=label)
         bx.plot([i["peak_pa"] / 1e3 for i in imp], [i["neighbour_spread"] for i in imp], "o",
@@ -202,18 +219,32 @@ def main() -> None:
     p.add_argument("--threshold", type=float, default=2000.0,
                    help="Pa: a sensor above this is loaded by an impact (default 2 kPa, "
                         "about 3 %% of the hydrostatic pressure at the bottom)")
+    p.add_argument("--partial-wetting", action="store_true",
+                   help="sensors.partial_wetting: a sensor only partly wet reads the wetted "
+                        "share (a lone droplet no longer reads as a wet ceiling); runs in "
+                        "OUT/<form>_partial_wetting")
     p.add_argument("--json", default=None, help="also write the report here")
     args = p.parse_args()
     out = Path(args.out)
-    rows = []
+    paths = {}
     for form in args.diffusion:
         over = {"numerics.dx": args.dx, "run.duration": args.duration,
                 "numerics.density_diffusion": form, "sensors.positions": sensor_positions(),
-                "sensors.peak_every_step": True}
-        path = _run(out / form, over)
-        row = dict(density_diffusion=form, **analyse(path, args.threshold, args.duration))
+                "sensors.peak_every_step": True, "sensors.partial_wetting": args.partial_wetting}
+        paths[form] = _run(out / (form + ("_partial_wetting" if args.partial_wetting else "")),
+                           over)
+    rows = [dict(density_diffusion=form, window="run",
+                 **analyse(path, args.threshold, args.duration))
+            for form, path in paths.items()]
+    # Where a run stopped early, the others again over the window all of them reached: the
+    # same impacts side by side.
+    common = min(r["simulated_s"] for r in rows)
+    if common < args.duration - 1e-9:
+        rows += [dict(density_diffusion=form, window="common",
+                      **analyse(path, args.threshold, common))
+                 for form, path in paths.items()]
+    for row in rows:
         print(json.dumps({k: v for k, v in row.items() if k != "impact_list"}), flush=True)
-        rows.append(row)
     text = json.dumps(rows, indent=1)
     (out / "ceiling_noise.json").write_text(text)
     if args.json:
