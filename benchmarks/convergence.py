@@ -50,6 +50,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 import jaxslosh
+from jaxslosh.scene import parse_override
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _report import report  # noqa: E402
@@ -67,19 +68,6 @@ VARIANTS = {
     "settled_antuono_alpha0": {"numerics.settle": 1.0, "numerics.alpha": 0.0,
                                "numerics.density_diffusion": "antuono"},
 }
-
-
-def _parse_set(items: list[str]) -> dict:
-    """``["numerics.delta=0.05", ...]`` as scene overrides (values read as TOML scalars)."""
-    import tomllib
-
-    over = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise SystemExit(f"--set {item!r}: expected KEY=VALUE, e.g. numerics.delta=0.05")
-        over[key.strip()] = tomllib.loads(f"v = {value.strip()}")["v"]
-    return over
 
 
 def _run(scene, out: Path):
@@ -185,7 +173,7 @@ def main(argv=None) -> None:
     ap.add_argument("--json")
     ap.add_argument("--out")
     args = ap.parse_args(argv)
-    extra = _parse_set(args.set)
+    extra = dict(parse_override(o) for o in args.set)
     if extra:
         suffix = "+" + "+".join(f"{k}={v}" for k, v in extra.items())
         for v in args.variants:
