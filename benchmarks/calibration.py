@@ -1,11 +1,14 @@
 """Gradient calibration against the Faltinsen record: cost of a gradient, and what the two
 tiers reach.
 
-    python benchmarks/calibration.py gradient [--dx 0.02] [--duration 2] [--repeat 3] [--json]
-        one misfit (forward run) against one misfit + gradient (reverse mode, checkpointed per
-        output interval and per step, then per interval only: ``remat_steps`` of
-        Simulation.gradient_series), each in a fresh process, the three processes run in
-        turn --repeat times: compile time, best run time over the repeats, peak RSS.
+    python benchmarks/calibration.py gradient [--dx 0.02] [--duration 2] [--repeat 3]
+        [--params numerics.alpha ...] [--counts 1 2 ...] [--kinds ...] [--json]
+        one misfit (forward run) against one misfit + gradient in --params: reverse mode
+        (checkpointed per output interval and per step, then per interval only:
+        ``remat_steps`` of Simulation.gradient_series) and forward mode (one tangent per
+        parameter carried with the run, ``ad_mode = "forward"`` of the calibration), each in
+        a fresh process, the processes run in turn --repeat times: compile time, best run
+        time over the repeats, peak RSS.
     python benchmarks/calibration.py fit [--dx 0.02] [--window 0 5] [--iterations 10]
                                          [--learning-rate 0.3] [--check-dx 0.01] [--json]
         calibrates numerics.alpha of the SPH scene and modal.damping of the linear and
@@ -24,7 +27,8 @@ tiers reach.
         calibrated value, without refitting, at each --check-dx: RMS error and correlation
         on the window and on the held-out rest of the record (to 9.9 s) (issue 20, item 3).
 
-Runs go to runs/bench_calibration/. ``--json`` writes docs/calibration_<part>.json.
+Runs go to runs/bench_calibration/. ``--json`` writes docs/calibration_<part>.json
+(``--json FILE``: that file).
 """
 
 from __future__ import annotations
@@ -50,11 +54,18 @@ CONFIG = "configs/faltinsen_T1.3.toml"
 OUT = Path("runs/bench_calibration")
 
 
-def _measure(kind: str, dx: float, duration: float) -> dict:
-    """In this process: compile and run one misfit (kind = forward) or misfit + gradient
-    (kind = gradient: steps rematerialised; gradient_interval: per interval only)."""
+def _measure(kind: str, dx: float, duration: float, params: tuple[str, ...]) -> dict:
+    """In this process: compile and run one misfit (kind = forward) or misfit + gradient in
+    ``params`` (kind = gradient: reverse mode, steps rematerialised; gradient_interval: per
+    interval only; gradient_forward_mode: forward mode). The forward run and forward mode take
+    the forward run's loops, reverse mode the gradient mode's scans (Simulation.gradient_series)."""
     from jaxslosh.output.records import load_record, resolve_record
-    from jaxslosh.studies.calibration import misfit_of, sph_series_fn
+    from jaxslosh.studies.calibration import (
+        forward_value_and_grad,
+        misfit_of,
+        scene_value,
+        sph_series_fn,
+    )
     from jaxslosh.studies.run import make_simulation
 
     scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": dx, "run.duration": duration})
@@ -63,8 +74,10 @@ def _measure(kind: str, dx: float, duration: float) -> dict:
     times = np.arange(n_out + 1) * scene.run.output_interval
     t_rec, eta_rec = load_record(resolve_record(scene.record.file, scene.source))
     keep = t_rec <= times[-1]
-    series = sph_series_fn(sim, ("numerics.alpha",), n_out, 0,
-                           remat_steps=kind != "gradient_interval")
+    # The forward run and the forward-mode derivative in the forward run's own loops (while
+    # loops, the list loop-invariant between rebuilds); reverse mode needs the scans.
+    series = sph_series_fn(sim, params, n_out, 0, remat_steps=kind == "gradient",
+                           forward_loop=kind in ("forward", "gradient_forward_mode"))
 
     def loss(values, nbrs):
         elevation, info = series(values, nbrs)
@@ -76,8 +89,11 @@ def _measure(kind: str, dx: float, duration: float) -> dict:
     nbrs = sys_.neighbors.allocate(start)
     nbrs = sys_.neighbors.allocate(start, int(np.ceil(1.3 * nbrs.max_occupancy)))
     gradient = kind.startswith("gradient")
-    fn = jax.value_and_grad(loss, has_aux=True) if gradient else loss
-    x = np.array([scene.numerics.alpha], np.float32)
+    if kind == "gradient_forward_mode":
+        fn = forward_value_and_grad(loss)
+    else:
+        fn = jax.value_and_grad(loss, has_aux=True) if gradient else loss
+    x = np.array([scene_value(scene, n) for n in params], np.float32)
     t0 = time.perf_counter()
     compiled = jax.jit(fn).lower(x, nbrs).compile()
     t_compile = time.perf_counter() - t0
@@ -86,44 +102,52 @@ def _measure(kind: str, dx: float, duration: float) -> dict:
     t_run = time.perf_counter() - t0
     if gradient:
         (value, info), grad = out
-        grad = float(np.asarray(grad)[0])
+        grad = [float(g) for g in np.asarray(grad)]
     else:
         value, info = out
         grad = None
-    return dict(kind=kind, dx=dx, duration_s=duration, n_fluid=sys_.n_fluid,
+    return dict(kind=kind, params=list(params), dx=dx, duration_s=duration,
+                n_fluid=sys_.n_fluid,
                 steps=n_out * sys_.steps_per_output, outputs=n_out,
                 neighbor_slots=int(nbrs.max_occupancy), compile_s=round(t_compile, 1),
-                run_s=round(t_run, 1), misfit_rms_m=float(np.sqrt(value)), grad_alpha=grad,
+                run_s=round(t_run, 1), misfit_rms_m=float(np.sqrt(value)), gradient=grad,
                 overflow=bool(info["overflow"]),
                 rebuilds=int(np.sum(info["health"]["health/rebuilds"])),
                 peak_rss_gib=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20, 2))
 
 
-KINDS = ("forward", "gradient", "gradient_interval")
+KINDS = ("forward", "gradient", "gradient_interval", "gradient_forward_mode")
 
 
 def gradient_part(args) -> list[dict]:
     """Each kind in a fresh process, the kinds in turn ``--repeat`` times (the machine's
-    drift hits them alike); each kind's best run."""
-    best: dict[str, dict] = {}
+    drift hits them alike); each kind's best run. With ``--counts`` the gradient kinds are
+    measured for the first n of ``--params`` for each n (one forward run serves them all)."""
+    best: dict[tuple, dict] = {}
+    kinds = [k for k in args.kinds if k != "forward"]
+    counts = args.counts or [len(args.params)]
+    jobs = [("forward", tuple(args.params[:1]))] + [
+        (kind, tuple(args.params[:n])) for n in counts for kind in kinds]
     for _ in range(args.repeat):
-        for kind in KINDS:
+        for kind, params in jobs:
             cmd = [sys.executable, __file__, "_measure", kind, "--dx", str(args.dx),
-                   "--duration", str(args.duration)]
+                   "--duration", str(args.duration), "--params", *params]
             done = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ))
             if done.returncode != 0:
                 sys.exit(f"{kind} failed:\n{done.stderr[-3000:]}")
             row = json.loads(done.stdout.strip().splitlines()[-1])
             print(row, flush=True)
-            if kind not in best or row["run_s"] < best[kind]["run_s"]:
-                best[kind] = row
-    fwd = best["forward"]
-    for kind in KINDS[1:]:
-        g = best[kind]
+            key = (kind, params)
+            if key not in best or row["run_s"] < best[key]["run_s"]:
+                best[key] = row
+    fwd = best[jobs[0]]
+    for key in jobs[1:]:
+        g = best[key]
         g["ratio_to_forward"] = round(g["run_s"] / fwd["run_s"], 2)
-        print(f"{kind} / forward: run time {g['ratio_to_forward']:.2f}x, "
-              f"peak RSS {g['peak_rss_gib']:.2f} / {fwd['peak_rss_gib']:.2f} GiB")
-    return [best[k] for k in KINDS]
+        print(f"{key[0]} ({len(key[1])} parameters) / forward: run time "
+              f"{g['ratio_to_forward']:.2f}x, peak RSS {g['peak_rss_gib']:.2f} / "
+              f"{fwd['peak_rss_gib']:.2f} GiB")
+    return [best[k] for k in jobs]
 
 
 def fit_part(args) -> list[dict]:
@@ -235,10 +259,18 @@ def main() -> None:
                    "(name or name=start)")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="transfer: scene overrides (repeatable)")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--params", nargs="+", default=["numerics.alpha"],
+                   help="gradient: the parameters differentiated (default numerics.alpha)")
+    p.add_argument("--kinds", nargs="+", default=list(KINDS[1:]), choices=KINDS,
+                   help="gradient: the gradient kinds measured beside the forward run")
+    p.add_argument("--counts", type=int, nargs="+", default=None,
+                   help="gradient: measure with the first n of --params for each n "
+                        "(default: all of them)")
+    p.add_argument("--json", nargs="?", const=True, default=None, metavar="FILE",
+                   help="write the rows to FILE (default docs/calibration_<part>.json)")
     args = p.parse_args()
     if args.part == "_measure":
-        print(json.dumps(_measure(args.kind, args.dx, args.duration)))
+        print(json.dumps(_measure(args.kind, args.dx, args.duration, tuple(args.params))))
         return
     if args.part == "transfer":
         args.check_dx = args.check_dx or [0.04, 0.01]
@@ -246,7 +278,9 @@ def main() -> None:
     else:
         args.check_dx = (args.check_dx or [0.01])[0]
         rows = gradient_part(args) if args.part == "gradient" else fit_part(args)
-    report(rows, Path("docs") / f"calibration_{args.part}.json" if args.json else None)
+    path = (args.json if isinstance(args.json, str)
+            else Path("docs") / f"calibration_{args.part}.json")
+    report(rows, path if args.json else None)
 
 
 if __name__ == "__main__":

@@ -8,14 +8,18 @@ densest row's slots, as a calibration allocates), for:
   rematerialised in the backward pass (``jax.checkpoint`` per step, as
   Simulation.gradient_series does by default);
 - ``gradient_stacked``: the same without the per-step checkpoint: every step's pair-sized
-  intermediates are stacked over the scan and read back.
+  intermediates are stacked over the scan and read back;
+- ``tangent``: forward mode, d/d(alpha) of the same scalar by ``jax.jvp`` with the pair sums'
+  tangents reduced together (:func:`jaxslosh.sph.forces.tangent_sums_fused`), as the
+  calibration's ``ad_mode = "forward"`` does.
 
 Prints ms per step (best of 5) and, per kind, the XLA kernels grouped by name (ms per step),
 largest first: ``dynamic-update-slice`` / ``copy`` fusions are the stacking of residuals,
 ``scatter`` the transposes of the neighbour gathers, ``reduce`` fusions the pair sums and
 their transposes. One JSON line per kind with the top groups.
 
-    python benchmarks/profile_step.py [--dx 0.02] [--steps 20] [--top 12] [--json FILE]
+    python benchmarks/profile_step.py [--dx 0.02] [--steps 20] [--top 12]
+        [--kinds forward gradient gradient_stacked tangent] [--json FILE]
 """
 
 from __future__ import annotations
@@ -41,9 +45,11 @@ import numpy as np
 
 from _report import report  # benchmarks/_report.py
 
+from jaxslosh.sph.forces import tangent_sums_fused
 from jaxslosh.studies.run import make_simulation
 
 CONFIG = Path(__file__).parents[1] / "configs" / "faltinsen_T1.3.toml"
+KINDS = ("forward", "gradient", "gradient_stacked", "tangent")
 _HOST = ("block_until_ready", "try_to_block", "ThunkExecutor", "stop_trace", "Pjit",
          "Execute", "$")
 
@@ -65,6 +71,7 @@ def main() -> None:
     p.add_argument("--dx", type=float, default=0.02)
     p.add_argument("--steps", type=int, default=20)
     p.add_argument("--top", type=int, default=12)
+    p.add_argument("--kinds", nargs="+", default=list(KINDS), choices=KINDS)
     p.add_argument("--json")
     args = p.parse_args()
     scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": args.dx})
@@ -88,11 +95,17 @@ def main() -> None:
                             length=args.steps)
         return jnp.sum(s.position[:, 1] ** 2) + jnp.sum(s.density)
 
+    def tangent(a, v):
+        with tangent_sums_fused():
+            return jax.jvp(lambda b: final(b, v, False), (a,), (jnp.ones_like(a),))
+
     kinds = {
         "forward": jax.jit(lambda a, v: final(a, v, False)),
         "gradient": jax.jit(jax.grad(lambda a, v: final(a, v, True), argnums=(0, 1))),
         "gradient_stacked": jax.jit(jax.grad(lambda a, v: final(a, v, False), argnums=(0, 1))),
+        "tangent": jax.jit(tangent),
     }
+    kinds = {k: fn for k, fn in kinds.items() if k in args.kinds}
     alpha = jnp.asarray(scene.numerics.alpha, sy.dtype)
     rows = []
     for kind, fn in kinds.items():

@@ -9,6 +9,10 @@ rebuild, best of 3 over 20 rebuilds):
 - ``fused_diffusion_fourtakas`` / ``fused_diffusion_antuono``: the same with the density
   diffusion (jaxslosh.sph.forces.density_diffusion_rate; antuono is the scene default, the
   other rows have none, as the numba reference; their accelerations differ by the physics);
+- ``fused_float_powers`` / ``fused_diffusion_antuono_float_powers``: the same with the
+  powers of the Tait equation (16) and of the sound speed written as float exponents
+  (x ** 7.0, x ** 3.0: an exp and a log each, per pair where they meet the neighbours'
+  densities) instead of integer ones (the step before 2026-12-20's change);
 - ``fused_energy_budget``: the same with the energy budget's powers (jaxslosh.sph.energy), whose
   dissipation sum shares the momentum pass's one reduction;
 - ``cond_on_list_every_step``: the same, with the list passed through a ``lax.cond`` (a
@@ -29,6 +33,7 @@ rebuild, best of 3 over 20 rebuilds):
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import math
 import time
@@ -182,6 +187,19 @@ def _cell_sort_builder(search, n, run_capacity, capacity):
     return build
 
 
+@contextlib.contextmanager
+def _float_powers():
+    """The Tait and sound-speed powers as float exponents while a variant is traced."""
+    from jaxslosh.sph import forces
+
+    saved = forces.TAIT_POWER, forces.SOUND_SPEED_POWER
+    forces.TAIT_POWER, forces.SOUND_SPEED_POWER = float(saved[0]), float(saved[1])
+    try:
+        yield
+    finally:
+        forces.TAIT_POWER, forces.SOUND_SPEED_POWER = saved
+
+
 def measure(dx: float, warmup: float) -> list[dict]:
     scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": dx, "run.duration": warmup,
                                          "run.snapshot_interval": 0.0,
@@ -224,6 +242,10 @@ def measure(dx: float, warmup: float) -> list[dict]:
     for form in ("fourtakas", "antuono"):      # the density diffusion's cost (other physics)
         force_row(f"fused_diffusion_{form}",
                   _fused(sy, dataclasses.replace(params, density_diffusion=form)), nbrs)
+    with _float_powers():
+        force_row("fused_float_powers", _fused(sy, params), nbrs)
+        force_row("fused_diffusion_antuono_float_powers",
+                  _fused(sy, dataclasses.replace(params, density_diffusion="antuono")), nbrs)
     sy_e = dataclasses.replace(sy, energy_budget=True)
     state_e = sy_e.init(params, nbrs)[0]
     loop_e = _force_loop(lambda s, v, p, nb: sy_e.complete(s, v, p, nb, params), sy_e, params)

@@ -35,11 +35,12 @@
                                               impact_dx=...)
     jaxslosh calibrate CONFIG [--set k=v ...] [--record CSV] --param NAME[=START]
                        [--param ...] [--window T0 T1] [--iterations N] [--learning-rate LR]
-                       [--segment S] [--out DIR] [--no-evaluate] [--quiet]
+                       [--segment S] [--ad-mode auto|forward|reverse] [--out DIR]
+                       [--no-evaluate] [--quiet]
         jaxslosh.calibrate(jaxslosh.load_scene(CONFIG, {k: v, ...}), record=CSV,
                            params=["NAME=START", ...], window=(T0, T1), iterations=N,
-                           learning_rate=LR, segment=S, out=DIR, evaluate=...,
-                           progress=...)
+                           learning_rate=LR, segment=S, ad_mode=..., out=DIR,
+                           evaluate=..., progress=...)
 
 Bad input prints one line naming the field and exits with status 2; a run that goes bad
 prints the step, time and cause and exits with status 3, keeping DIR/results.h5 (a sweep
@@ -160,6 +161,10 @@ def build_parser() -> argparse.ArgumentParser:
     ca.add_argument("--segment", type=float, default=None, metavar="SECONDS",
                     help="SPH: truncate the adjoint every SECONDS (default 1; 0 = the exact "
                          "derivative of the whole run, chaotic beyond a few seconds)")
+    ca.add_argument("--ad-mode", choices=["auto", "forward", "reverse"], default="auto",
+                    help="SPH: how the derivative is taken: forward mode (a tangent per "
+                         "parameter carried with the run), reverse mode (the adjoint), or "
+                         "auto (default: forward for up to 2 parameters)")
     ca.add_argument("--out", default=None, help="output folder (default "
                     "runs/<name>_calibration/)")
     ca.add_argument("--no-evaluate", action="store_true", help="skip the full-length runs "
@@ -496,7 +501,8 @@ def _calibrate(args) -> int:
                         iterations=args.iterations, learning_rate=args.learning_rate,
                         out=args.out, progress=not args.quiet,
                         evaluate=not args.no_evaluate,
-                        segment=DEFAULT_SEGMENT if args.segment is None else args.segment)
+                        segment=DEFAULT_SEGMENT if args.segment is None else args.segment,
+                        ad_mode=args.ad_mode)
     except SimulationError as exc:
         return _fail(f"a forward run failed: {exc}", 3)
     print("calibrated: " + ", ".join(f"{k} = {v:.5g}" for k, v in res.calibrated.items()))

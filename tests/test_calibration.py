@@ -11,7 +11,13 @@ import pytest
 
 import jaxslosh
 from jaxslosh.scene import load_scene
-from jaxslosh.studies.calibration import CalibrationError, calibrate, make_misfit, parse_param
+from jaxslosh.studies.calibration import (
+    CalibrationError,
+    calibrate,
+    make_misfit,
+    parse_param,
+    resolved_ad_mode,
+)
 
 CONFIG = "configs/faltinsen_T1.3.toml"
 
@@ -45,6 +51,29 @@ def test_gradient_matches_central_differences():
     for i, name in enumerate(misfit.names):
         fd = central_difference(misfit, values, i)
         assert grad[i] == pytest.approx(fd, rel=0.05), name
+
+
+def test_forward_mode_equals_reverse_mode():
+    """The two ways of taking the derivative (ad_mode) are the same derivative: d/d(alpha,
+    delta) of a 1 s run with neighbour rebuilds, truncated every 0.5 s (the tangent reset where the
+    adjoint is), forward mode (a run per tangent) against reverse mode, in float64: equal
+    to 1e-9 relative (measured 5e-15; the sums differ only in their order). With one
+    parameter forward mode takes the single-tangent path; "auto" resolves by the count."""
+    names = ["numerics.alpha", "numerics.delta"]
+    grads = {}
+    for mode in ("forward", "reverse"):
+        misfit = make_misfit(coarse(), None, names, window=(0.0, 1.0), segment=0.5,
+                             ad_mode=mode)
+        assert misfit._state["ad_mode"] == mode
+        loss, grads[mode], info = misfit.value_and_grad([0.05, 0.1])
+        assert info["rebuilds"] > 0 and loss > 0
+    assert np.all(grads["reverse"] != 0)
+    np.testing.assert_allclose(grads["forward"], grads["reverse"], rtol=1e-9)
+    one = make_misfit(coarse(), None, names[:1], window=(0.0, 1.0), segment=0.5)
+    assert one._state["ad_mode"] == "forward"
+    assert one.value_and_grad([0.05])[1][0] == pytest.approx(grads["forward"][0], rel=1e-9)
+    assert [resolved_ad_mode("auto", k) for k in (1, 2, 3)] == ["forward", "forward",
+                                                                 "reverse"]
 
 
 def test_gradients_finite_through_rebuilds_and_breaking():
@@ -131,10 +160,16 @@ def test_modal_damping_gradient_and_recovery(tmp_path):
     (["numerics.alpha", "numerics.alpha"], None, "--param: a parameter is given twice"),
     (["numerics.alpha"], (5.0, 2.0), "--window 5.0 2.0: needs 0 <= t0 < t1"),
     (["numerics.alpha"], (20.0, 30.0), "--window 20.0 30.0: fewer than two record points"),
+    (["numerics.alpha"], "ad_mode", "--ad-mode: 'backward' is not one of auto, forward, "
+     "reverse"),
 ])
 def test_bad_calibration_input_names_the_option(params, window, message, tmp_path):
+    extra = {}
+    if window == "ad_mode":
+        window, extra = None, {"ad_mode": "backward"}
     with pytest.raises(CalibrationError) as err:
-        calibrate(coarse(), params=params, window=window, out=tmp_path, progress=False)
+        calibrate(coarse(), params=params, window=window, out=tmp_path, progress=False,
+                  **extra)
     assert str(err.value).startswith(message), str(err.value)
 
 
@@ -163,6 +198,7 @@ def test_cli_calibrate(tmp_path):
         assert f["after/elevation"].shape == f["after/time"].shape == (21,)
         assert f["record/time"].shape[0] > 100
         assert f.attrs["status"] == "completed"
+        assert f.attrs["ad_mode"] == "forward"        # one parameter: "auto" takes forward
         for key in ("fit_rms", "fit_correlation", "holdout_rms", "holdout_correlation"):
             assert key in f["after"].attrs and key in f["before"].attrs, key
     bad = subprocess.run(cmd[:-8] + ["--param", "numerics.c0"], capture_output=True,

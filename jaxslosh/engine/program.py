@@ -24,7 +24,9 @@ ms per step at dx = 0.01.) ``while_loop`` has no reverse mode.
 each a ``jax.checkpoint``-ed ``lax.scan`` over :meth:`Simulation.step` (the backward pass
 keeps one carry per output and recomputes one interval at a time), optionally truncated into
 segments whose starting state is held constant in the derivative
-(:mod:`jaxslosh.studies.calibration`).
+(:mod:`jaxslosh.studies.calibration`). Forward-mode derivatives (``jax.jvp``: a tangent per
+parameter carried with the state) run the same series through the forward mode's own
+intervals instead (``forward_loop``): a ``while_loop`` carries tangents as it carries values.
 
 **Batches** (:func:`batch_chunk`): the case axis is split over the devices of a mesh with
 ``shard_map``, so that every device runs its own cases' loops with no synchronisation; on a
@@ -352,7 +354,7 @@ class Simulation:
 
     def gradient_series(self, inputs: CaseInputs, state: SPHState, nbrs, n_outputs: int,
                         measure, segment_outputs: int | None = None,
-                        remat_steps: bool = True):
+                        remat_steps: bool = True, forward_loop: bool = False):
         """Gradient mode (module docstring): ``measure(inputs, state)`` after each of
         ``n_outputs`` intervals, differentiable in ``inputs``: (state, nbrs, rows) with
         rows = {"measure": (n_outputs, ...), "health/<name>": (n_outputs,), "left_domain"}.
@@ -365,11 +367,25 @@ class Simulation:
         Measured at dx = 0.02 (2 s window, benchmarks/calibration.py gradient): peak memory
         2.87 -> 1.21 GiB, run time 82.3 -> 66.2 s (the stacking's copies and the reads back
         were half of the backward pass). Values and gradients agree to float32 round-off
-        (XLA compiles the two programs differently)."""
+        (XLA compiles the two programs differently).
+
+        ``forward_loop`` (static): each interval is the forward run's own
+        (:meth:`advance_output`: ``while_loop`` s with the list loop-invariant between
+        rebuilds) instead of a scan over :meth:`step` with a ``lax.cond`` on the list at every
+        step. Same steps and values; differentiable in forward mode only (``jax.jvp``: a
+        ``while_loop`` has no reverse mode), where it is the faster loop as in a forward run."""
         seg = n_outputs if not segment_outputs else min(int(segment_outputs), n_outputs)
         n_segments = -(-n_outputs // seg)
         steps = self.system.steps_per_output
         step = jax.checkpoint(self.step, prevent_cse=False) if remat_steps else self.step
+
+        def forward_interval(carry, _):
+            s, nb, out = self.advance_output(inputs, *carry)
+            rows = {f"health/{k}": jax.lax.stop_gradient(out[f"health/{k}"])
+                    for k in HEALTH_SERIES}
+            rows["health/left_domain"] = out["left_domain"]
+            rows["measure"] = measure(inputs, s)
+            return (s, nb), rows
 
         def interval(carry, _):
             def body(c, _):
@@ -389,6 +405,8 @@ class Simulation:
             s, nb = carry
             if seg < n_outputs:   # truncated adjoint: the segment's start is held
                 s = jax.lax.stop_gradient(s)
+            if forward_loop:
+                return jax.lax.scan(forward_interval, (s, nb), None, length=seg)
             return jax.lax.scan(jax.checkpoint(interval, prevent_cse=False), (s, nb), None,
                                 length=seg)
 

@@ -79,10 +79,11 @@ def sensor_pressure(points, force, pos_j, rho_j, p_j, mask, h, wetted_weight=Non
     whatever fluid is near (a lone droplet near a dry wall would otherwise read as a wet wall).
     A support at least WETTED_SHARE as full as a wetted wall's reads as eq. (17) does.
     """
-    dr = points[:, None, :] - pos_j                            # r_B - r_j (m)
-    r2 = jnp.where(mask, jnp.sum(dr * dr, axis=-1), 1e6)
+    dx = points[:, None, 0] - pos_j[..., 0]                    # r_B - r_j (m), planar
+    dz = points[:, None, 1] - pos_j[..., 1]
+    r2 = jnp.where(mask, dx * dx + dz * dz, 1e6)
     w = jnp.where(mask, kernel_from_r2(r2, h), 0.0)
-    carried = p_j + rho_j * jnp.sum(force[:, None, :] * dr, axis=-1)
+    carried = p_j + rho_j * (force[:, None, 0] * dx + force[:, None, 1] * dz)
     wsum, wp = row_sums(w, w * carried)
     norm = wsum if wetted_weight is None else jnp.maximum(wsum, WETTED_SHARE * wetted_weight)
     safe = jnp.where(norm > 0, norm, 1.0)

@@ -15,6 +15,8 @@ tank breadth, 2D), rates kg/m^3/s and m/s^2.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 from dataclasses import dataclass, field
 
 import jax
@@ -27,10 +29,17 @@ __all__ = ["SPHParams", "PairGeometry", "pair_geometry", "pressure_from_density"
            "density_diffusion_rate", "pair_density_difference",
            "renormalized_density_gradient", "sparse_support", "DENSITY_DIFFUSION",
            "HYDROSTATIC_DIFFUSION", "RENORMALIZATION_MIN_DET",
-           "momentum_rate", "momentum_coefficients", "pair_sum",
+           "momentum_rate", "momentum_coefficients", "pair_sum", "row_sums",
+           "tangent_sums_fused",
            "balsara_switch"]
 
 GAMMA = 7.0  # Tait exponent, eq. (16)
+# The powers of eq. (16) and of the sound speed as integers: x ** n of an integer n is a few
+# multiplications (lax.integer_pow), x ** 3.0 an exp and a log, per pair where it meets the
+# neighbours' densities, and another pair of them in its derivative.
+TAIT_POWER = int(GAMMA)          # (constants of the traced program: read at trace time)
+SOUND_SPEED_POWER = int(0.5 * (GAMMA - 1.0))
+assert TAIT_POWER == GAMMA and 2 * SOUND_SPEED_POWER == GAMMA - 1.0
 DENSITY_DIFFUSION = ("none", "molteni", "fourtakas", "antuono")
 # The forms that take the pair's hydrostatic density step off (pair_density_difference).
 HYDROSTATIC_DIFFUSION = ("fourtakas", "antuono")
@@ -88,7 +97,7 @@ class SPHParams:
 
 def pressure_from_density(rho, params: SPHParams):
     """Tait equation of state, eq. (16): p = B [(rho / rho0)^gamma - 1] (Pa)."""
-    return params.tait_b * ((rho / params.rho0) ** GAMMA - 1.0)
+    return params.tait_b * ((rho / params.rho0) ** TAIT_POWER - 1.0)
 
 
 def density_from_pressure(p, params: SPHParams):
@@ -98,25 +107,45 @@ def density_from_pressure(p, params: SPHParams):
 
 def sound_speed_at(rho, params: SPHParams):
     """Local sound speed c = sqrt(dp/drho) = c0 (rho / rho0)^((gamma - 1) / 2) (m/s)."""
-    return params.c0 * (rho / params.rho0) ** (0.5 * (GAMMA - 1.0))
+    return params.c0 * (rho / params.rho0) ** SOUND_SPEED_POWER
 
 
 @jax.tree_util.register_dataclass
 @dataclass(frozen=True)
 class PairGeometry:
     """Rows i against their neighbour slots j at one instant, shared by every pass of a step
-    (continuity, Balsara switch, momentum): each is (R, K) or (R, K, 2) for R rows and K slots.
+    (continuity, Balsara switch, momentum): each field is (R, K) for R rows and K slots, one
+    array per vector component (a planar layout: every pair term and its derivative is a
+    plain elementwise expression over (R, K), with no (R, K, 2) array and no reduction over
+    a trailing axis of 2, which XLA's CPU backend runs as a separate strided pass).
 
-    dr: r_i - r_j (m); r2: |r_ij|^2 (m^2); grad_factor: F_ij (1/m^4) with
+    dx, dz: r_i - r_j (m); r2: |r_ij|^2 (m^2); grad_factor: F_ij (1/m^4) with
     grad_i W_ij = F_ij r_ij (eq. 10), exactly zero outside the support and on padded slots;
-    v_ij: v_i - v_j (m/s); v_dot_r: v_ij . r_ij (m^2/s).
+    vx, vz: v_i - v_j (m/s); v_dot_r: v_ij . r_ij (m^2/s).
     """
 
-    dr: jax.Array
+    dx: jax.Array
+    dz: jax.Array
     r2: jax.Array
     grad_factor: jax.Array
-    v_ij: jax.Array
+    vx: jax.Array
+    vz: jax.Array
     v_dot_r: jax.Array
+
+    @property
+    def dr(self):
+        """r_i - r_j (R, K, 2) in m (stacked from the planar components)."""
+        return jnp.stack([self.dx, self.dz], axis=-1)
+
+    @property
+    def v_ij(self):
+        """v_i - v_j (R, K, 2) in m/s (stacked from the planar components)."""
+        return jnp.stack([self.vx, self.vz], axis=-1)
+
+    def dot_r(self, ax, az):
+        """a_ij . r_ij (R, K) of a vector field given by its components (broadcastable to
+        (R, K); e.g. a row's (R, 1) or a pair's (R, K))."""
+        return ax * self.dx + az * self.dz
 
 
 def pair_geometry(pos_i, vel_i, pos_j, vel_j, mask, h) -> PairGeometry:
@@ -127,12 +156,14 @@ def pair_geometry(pos_i, vel_i, pos_j, vel_j, mask, h) -> PairGeometry:
     zero, and every rate is a sum of grad_factor times finite pair terms, so padded slots add
     nothing to the rates or to their derivatives (no 0/0 or 0 * inf anywhere).
     """
-    dr = pos_i[:, None, :] - pos_j
-    r2 = jnp.sum(dr * dr, axis=-1)
-    v_ij = vel_i[:, None, :] - vel_j
+    dx = pos_i[:, None, 0] - pos_j[..., 0]
+    dz = pos_i[:, None, 1] - pos_j[..., 1]
+    vx = vel_i[:, None, 0] - vel_j[..., 0]
+    vz = vel_i[:, None, 1] - vel_j[..., 1]
+    r2 = dx * dx + dz * dz
     factor = jnp.where(mask, kernel_gradient_factor(r2, h), 0.0)
-    return PairGeometry(dr=dr, r2=r2, grad_factor=factor, v_ij=v_ij,
-                        v_dot_r=jnp.sum(v_ij * dr, axis=-1))
+    return PairGeometry(dx=dx, dz=dz, r2=r2, grad_factor=factor, vx=vx, vz=vz,
+                        v_dot_r=vx * dx + vz * dz)
 
 
 def velocity_gradients(pairs: PairGeometry, rho_i, m_j):
@@ -141,8 +172,7 @@ def velocity_gradients(pairs: PairGeometry, rho_i, m_j):
     curl v_i = -(1/rho_i) sum_j m_j v_ij x grad W_ij.
     """
     mf = m_j * pairs.grad_factor
-    v, dr = pairs.v_ij, pairs.dr
-    div, curl = row_sums(mf * pairs.v_dot_r, mf * (v[..., 0] * dr[..., 1] - v[..., 1] * dr[..., 0]))
+    div, curl = row_sums(mf * pairs.v_dot_r, mf * (pairs.vx * pairs.dz - pairs.vz * pairs.dx))
     return -div / rho_i, -curl / rho_i
 
 
@@ -152,7 +182,8 @@ def continuity_rate(pairs: PairGeometry, m_j):
     ``m_j`` (R, K) are the neighbour masses (kg per m of breadth); padded slots contribute
     nothing whatever their mass, since their kernel gradient is zero.
     """
-    return jnp.sum(m_j * pairs.grad_factor * pairs.v_dot_r, axis=1)
+    (rate,) = row_sums(m_j * pairs.grad_factor * pairs.v_dot_r)
+    return rate
 
 
 def pair_density_difference(pairs: PairGeometry, rho_i, rho_j, force_ij, params: SPHParams):
@@ -163,19 +194,19 @@ def pair_density_difference(pairs: PairGeometry, rho_i, rho_j, force_ij, params:
         rho_j - rho_i - rho^H_ji,   rho^H_ji = rho0 f_ij . r_ji / c_m^2,
         c_m^2 = c0^2 (rho_m / rho0)^(gamma - 1),   rho_m = (rho_i + rho_j) / 2      (eq. 16)
 
-    with f_ij (``force_ij``, (R, K, 2) or (R, 1, 2), m/s^2) the tank-frame body force at the
-    pair's midpoint and r_ji = r_j - r_i. rho^H_ji is the density step dp / c^2 of the
-    hydrostatic pressure step dp = rho0 f . dr (the initial state's, jaxslosh.sph.particles)
-    at the pair's mean state (midpoint rule): Fourtakas et al. write it rho0 [(1 + rho0 g
-    z_ji / B)^(1/gamma) - 1] (the Tait inverse about p = 0); this agrees to first order in the
-    compression and is exact to second order in |r_ij| at any depth. It is antisymmetric in
-    i, j, as rho_j - rho_i is.
+    with f_ij (``force_ij``: its components (fx, fz), each (R, K) or (R, 1), in m/s^2) the
+    tank-frame body force at the pair's midpoint and r_ji = r_j - r_i. rho^H_ji is the
+    density step dp / c^2 of the hydrostatic pressure step dp = rho0 f . dr (the initial
+    state's, jaxslosh.sph.particles) at the pair's mean state (midpoint rule): Fourtakas et
+    al. write it rho0 [(1 + rho0 g z_ji / B)^(1/gamma) - 1] (the Tait inverse about p = 0);
+    this agrees to first order in the compression and is exact to second order in |r_ij| at
+    any depth. It is antisymmetric in i, j, as rho_j - rho_i is.
     """
     diff = rho_j - rho_i[:, None]
     if params.density_diffusion in HYDROSTATIC_DIFFUSION:
         rho_m = 0.5 * (rho_j + rho_i[:, None])
         c2 = params.c0**2 * (rho_m / params.rho0) ** (int(GAMMA) - 1)   # integer power: no exp/log
-        f_dot_r = -jnp.sum(force_ij * pairs.dr, axis=-1)                       # f . r_ji
+        f_dot_r = -pairs.dot_r(*force_ij)                                     # f . r_ji
         diff = diff - params.rho0 * f_dot_r / c2
     return diff
 
@@ -186,7 +217,7 @@ def _renormalization_sums(pairs: PairGeometry, volume_j, fluid_j, *more):
     (dimensionless); ``more`` are callables of (weight, x, z) giving further (R, K) terms
     reduced in the same pass."""
     weight = jnp.where(fluid_j, -pairs.grad_factor * volume_j, 0.0)      # (R, K), >= 0
-    x, z = pairs.dr[..., 0], pairs.dr[..., 1]
+    x, z = pairs.dx, pairs.dz
     return weight, row_sums(weight * x * x, weight * x * z, weight * z * z,
                             *(term(weight, x, z) for term in more))
 
@@ -260,9 +291,10 @@ def density_diffusion_rate(pairs: PairGeometry, difference, volume_j, fluid_j,
       on the hydrostatically corrected difference: psi_ji = rho_j - rho_i - rho^H_ji -
       (1/2) (<grad rho>_i + <grad rho>_j) . r_ji with the renormalised gradients of that
       difference (:func:`renormalized_density_gradient`; ``gradient_i`` (R, 2),
-      ``gradient_j`` (R, K, 2)). psi vanishes for a hydrostatic field plus any linear one and
-      is O(|r|^3) for a smooth one (the trapezoidal rule), so the term is consistent at the
-      free surface and at the walls and vanishes as h -> 0 everywhere.
+      ``gradient_j`` its (x, z) components at the neighbours, each (R, K)). psi vanishes for
+      a hydrostatic field plus any linear one and is O(|r|^3) for a smooth one (the
+      trapezoidal rule), so the term is consistent at the free surface and at the walls and
+      vanishes as h -> 0 everywhere.
 
     Each psi is antisymmetric in i, j and the weight symmetric, so with V_i D_i antisymmetric
     the total sum_i V_i D_i is zero: the term moves density between particles and changes no
@@ -270,10 +302,12 @@ def density_diffusion_rate(pairs: PairGeometry, difference, volume_j, fluid_j,
     """
     psi = difference
     if params.density_diffusion == "antuono":
-        mean_gradient = 0.5 * (gradient_i[:, None, :] + gradient_j)
-        psi = psi + jnp.sum(mean_gradient * pairs.dr, axis=-1)       # - <grad rho> . r_ji
+        gx, gz = gradient_j
+        psi = psi + 0.5 * pairs.dot_r(gradient_i[:, None, 0] + gx,
+                                      gradient_i[:, None, 1] + gz)   # - <grad rho> . r_ji
     weight = jnp.where(fluid_j, pairs.grad_factor * volume_j, 0.0)
-    return -2.0 * params.delta * params.h * params.c0 * jnp.sum(psi * weight, axis=1)
+    (total,) = row_sums(psi * weight)
+    return -2.0 * params.delta * params.h * params.c0 * total
 
 
 def momentum_coefficients(pairs: PairGeometry, rho_i, p_i, switch_i, rho_j, p_j, m_j,
@@ -297,6 +331,35 @@ def momentum_coefficients(pairs: PairGeometry, rho_i, p_i, switch_i, rho_j, p_j,
     return m_j * (p_i[:, None] / rho_i[:, None] ** 2 + p_j / rho_j**2), m_j * visc
 
 
+# Whether the tangents of row_sums are reduced in one variadic reduction (forward-mode
+# differentiation only: that reduction has no transpose, so reverse mode needs the plain
+# sums). Set at trace time by :func:`tangent_sums_fused`.
+_FUSED_TANGENTS = contextvars.ContextVar("jaxslosh_fused_tangents", default=False)
+
+
+@contextlib.contextmanager
+def tangent_sums_fused():
+    """Within this context (at trace time), :func:`row_sums` reduces its tangents in one
+    variadic reduction, as it does its values: for forward-mode derivatives (``jax.jvp``,
+    ``jax.jacfwd``) only, which never transpose the tangent map. A reverse-mode derivative
+    traced inside it fails ("Linearization failed ..."): the variadic reduction has no
+    transpose. Measured on the Faltinsen scene at dx = 0.02 (benchmarks/profile_step.py): the
+    separate tangent sums materialised every (R, K) tangent term and reduced each in its own
+    pass."""
+    token = _FUSED_TANGENTS.set(True)
+    try:
+        yield
+    finally:
+        _FUSED_TANGENTS.reset(token)
+
+
+def _variadic_row_sums(terms):
+    zero = tuple(jnp.zeros((), t.dtype) for t in terms)
+    return jax.lax.reduce(terms, zero, lambda a, b: tuple(x + y for x, y in zip(a, b,
+                                                                              strict=True)),
+                          (1,))
+
+
 @jax.custom_jvp
 def row_sums(*terms):
     """Row sums (over the neighbour slots, axis 1) of several (R, K) pair terms, as one variadic
@@ -305,17 +368,20 @@ def row_sums(*terms):
     separate sum cost +13-30 % per step, XLA recomputing the viscous terms for it; in one
     reduction with eq. (8)'s sums its cost is within the timing noise, and the two scalar
     columns of eq. (8) are faster than the (R, K, 2) sum they replace.)"""
-    zero = tuple(jnp.zeros((), t.dtype) for t in terms)
-    return jax.lax.reduce(terms, zero, lambda a, b: tuple(x + y for x, y in zip(a, b,
-                                                                              strict=True)),
-                          (1,))
+    return _variadic_row_sums(terms)
 
 
 @row_sums.defjvp
 def _row_sums_jvp(primals, tangents):
-    # The derivative of a sum is the sum of the tangents, written as plain sums: transposable
-    # (reverse mode) and defined for tangents that are symbolically zero (JAX's rule for the
-    # variadic reduce is not, e.g. for pair terms that do not depend on the parameter at t = 0).
+    # The derivative of a sum is the sum of the tangents. By default written as plain sums:
+    # transposable (reverse mode) and defined for tangents that are symbolically zero (JAX's
+    # rule for the variadic reduce is not, e.g. for pair terms that do not depend on the
+    # parameter at t = 0). Under tangent_sums_fused (forward mode) in the primals' reduction.
+    if _FUSED_TANGENTS.get():
+        # The tangents in one reduction of their own: fused with their producers, and apart
+        # from the values so that a vmap over the tangents (several parameters) leaves the
+        # values unbatched (as fast as one reduction of both, measured at dx = 0.02).
+        return row_sums(*primals), _variadic_row_sums(tangents)
     return row_sums(*primals), tuple(jnp.sum(t, axis=1) for t in tangents)
 
 
@@ -323,7 +389,7 @@ def pair_sum(coeff, pairs: PairGeometry, *extra):
     """-sum_j coeff_ij F_ij r_ij (R, 2): the acceleration of pair coefficients (m/s^2).
     With ``extra`` (R, K) terms, returns (that, their row sums) from the same reduction."""
     c = -coeff * pairs.grad_factor
-    ax, az, *more = row_sums(c * pairs.dr[..., 0], c * pairs.dr[..., 1], *extra)
+    ax, az, *more = row_sums(c * pairs.dx, c * pairs.dz, *extra)
     acc = jnp.stack([ax, az], axis=-1)
     return (acc, tuple(more)) if extra else acc
 

@@ -221,6 +221,7 @@ class SPHSystem:
                 force = body_force(motion, t, position)[:, None, :]
             else:
                 force = body_force(motion, t, position[:, None, :] - 0.5 * geometry.dr)
+            force = (force[..., 0], force[..., 1])
         difference = pair_density_difference(geometry, density, rho_j, force, params)
         gradient = gradient_j = sparse = None
         if params.density_diffusion == "antuono":
@@ -229,6 +230,7 @@ class SPHSystem:
             gradient, sparse = renormalized_density_gradient(geometry, difference, volume_j,
                                                              fluid_j)
             gradient_j = jnp.concatenate([gradient, jnp.zeros((nw, 2), gradient.dtype)])[j]
+            gradient_j = (gradient_j[..., 0], gradient_j[..., 1])
         elif params.spray_ambient:
             sparse = sparse_support(geometry, volume_j, fluid_j)
         diffusion = density_diffusion_rate(geometry, difference, volume_j, fluid_j, params,
@@ -272,9 +274,9 @@ class SPHSystem:
         if params.laminar:
             # Morris et al. (1997): sum_j C_ij v_ij over fluid neighbours (jaxslosh.sph.viscosity)
             lam = laminar_coefficients(geometry, density, rho_j, m_j, mask & (j < nf), params)
-            extra = [lam * geometry.v_ij[..., 0], lam * geometry.v_ij[..., 1]]
+            extra = [lam * geometry.vx, lam * geometry.vz]
             if parts:   # its dissipation -(1/2) sum_ij m_i C_ij |v_ij|^2, row by row
-                extra.append(-0.5 * lam * jnp.sum(geometry.v_ij * geometry.v_ij, axis=-1))
+                extra.append(-0.5 * lam * (geometry.vx * geometry.vx + geometry.vz * geometry.vz))
         # The boundary-layer drag -gamma v (jaxslosh.sph.viscosity): a force of the walls.
         gamma = boundary_layer_rate(params)
         drag = None if params.boundary_layer is None else -gamma * velocity

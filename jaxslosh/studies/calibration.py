@@ -41,6 +41,18 @@ tests/test_calibration.py), and the calibration reports the iterate of lowest *e
 misfit. ``segment = 0`` (or None) gives the exact derivative, right for windows up to a
 couple of seconds.
 
+How the derivative is taken (``ad_mode``; the result is the same derivative to float32
+round-off, tests/test_calibration.py): "reverse" is the adjoint above (one backward pass for
+any number of parameters, each step recomputed from its carry: 6-8x a forward run, and memory
+that grows with the number of outputs). "forward" carries the tangent of the state with
+respect to a parameter along the run with it (``jax.jvp``; one such run per parameter), in
+the forward run's own loops: no backward pass, no stored trajectory (the memory of a forward
+run plus one tangent state), and no scatter-adds (the tangent of a neighbour gather is a
+gather); its cost grows with the number of parameters. The
+truncation is the same: the tangent is reset to zero at each segment's start. "auto" (the
+default) takes forward mode for up to FORWARD_MODE_MAX_PARAMS parameters and reverse mode
+above (measured in docs/performance.md).
+
 Modal tier (``modal.damping``, models "linear" and "second_order"): the damping ratio xi of
 every mode, through diffrax's reverse-mode adjoint of the modal ODEs (PHYSICS_NOTES s.2).
 
@@ -73,7 +85,8 @@ from jaxslosh.runtime import float64, with_float64
 from jaxslosh.scene import Scene, SceneError
 
 __all__ = ["CALIBRATABLE", "CalibrationError", "CalibrationResult", "Misfit", "calibrate",
-           "parse_param", "make_misfit", "sph_misfit", "modal_misfit", "misfit_of"]
+           "parse_param", "make_misfit", "sph_misfit", "modal_misfit", "misfit_of",
+           "AD_MODES", "FORWARD_MODE_MAX_PARAMS", "resolved_ad_mode", "forward_value_and_grad"]
 
 # name -> (tier, what it is, unit)
 CALIBRATABLE: dict[str, tuple[str, str, str]] = {
@@ -93,6 +106,12 @@ CALIBRATABLE: dict[str, tuple[str, str, str]] = {
 GRADIENT_ONLY = {"motion.time_shift": ("any", "time shift of the [motion] record", "s")}
 # Truncated-adjoint segment (s): the derivative of a long SPH run is chaotic (module docstring).
 DEFAULT_SEGMENT = 1.0
+# How the SPH tier differentiates (module docstring): "forward" carries a tangent per
+# parameter along a run, "reverse" runs the adjoint backward; "auto" takes forward mode for
+# up to this many parameters (benchmarks/calibration.py gradient: measured ratios to a forward
+# run in docs/performance.md).
+AD_MODES = ("auto", "forward", "reverse")
+FORWARD_MODE_MAX_PARAMS = 2
 _SPH_FIELD = {"numerics.alpha": "alpha", "numerics.beta": "beta", "numerics.sound_speed": "c0",
               "numerics.delta": "delta", "fluid.viscosity": "nu", "damping.breadth": "breadth"}
 
@@ -209,13 +228,15 @@ def misfit_of(times, series, t_rec, eta_rec):
 
 
 def sph_series_fn(sim, names: tuple[str, ...], n_outputs: int, probe: int,
-                  segment_outputs: int | None = None, remat_steps: bool = True):
+                  segment_outputs: int | None = None, remat_steps: bool = True,
+                  forward_loop: bool = False):
     """The probe series of an SPH simulation as a function of parameter values:
     ``series(values (K,), nbrs) -> (elevation (n_outputs + 1,) in m at t = 0, dt_out, ...,
     info)``, differentiable in ``values``; ``nbrs`` is a neighbour list of the initial
     positions. The engine's gradient mode
     (:meth:`jaxslosh.engine.program.Simulation.gradient_series`): checkpointed per output
-    interval (and per step with ``remat_steps``), truncated every ``segment_outputs`` outputs
+    interval (and per step with ``remat_steps``; with ``forward_loop`` the forward run's own
+    while loops, for forward-mode derivatives), truncated every ``segment_outputs`` outputs
     (module docstring). ``info`` holds
     the list's overflow flag and the health rows of every output
     (:mod:`jaxslosh.engine.health`), for the same stops as a forward run."""
@@ -239,7 +260,7 @@ def sph_series_fn(sim, names: tuple[str, ...], n_outputs: int, probe: int,
         inputs = sim.settled(inputs, nbrs0)        # numerics.settle (a constant in the gradient)
         state0 = sim.init(inputs, nbrs0)
         _, nbrs, rows = sim.gradient_series(inputs, state0, nbrs0, n_outputs, measure,
-                                            segment_outputs, remat_steps)
+                                            segment_outputs, remat_steps, forward_loop)
         elevation = jnp.concatenate([measure(inputs, state0)[None], rows.pop("measure")])
         return elevation, dict(overflow=nbrs.did_buffer_overflow, health=rows)
 
@@ -274,11 +295,14 @@ def _stop_if_unhealthy(sim, info) -> None:
 @with_float64
 def sph_misfit(scene: Scene, record_time, record_elevation, names: tuple[str, ...],
                window: tuple[float, float], neighbor_capacity: int | None = None,
-               probe: int | None = None, segment: float | None = DEFAULT_SEGMENT) -> Misfit:
+               probe: int | None = None, segment: float | None = DEFAULT_SEGMENT,
+               ad_mode: str = "auto") -> Misfit:
     """The :class:`Misfit` of an SPH scene (see the module docstring). The run covers
     [0, t1]; ``neighbor_capacity`` sets the initial slots per particle (default: those of the
-    still lattice, grown on overflow). ``segment`` (s) truncates the adjoint every that many
-    seconds (None or 0: the exact derivative of the whole run; module docstring)."""
+    still lattice, grown on overflow). ``segment`` (s) truncates the derivative every that
+    many seconds (None or 0: the exact derivative of the whole run); ``ad_mode`` ("auto",
+    "forward", "reverse") is how it is taken (module docstring)."""
+    _check_ad_mode(ad_mode)
     t1 = window[1]
     run = scene.run
     n_outputs = int(math.ceil(t1 / run.output_interval - 1e-9))
@@ -303,8 +327,20 @@ def sph_misfit(scene: Scene, record_time, record_elevation, names: tuple[str, ..
 
     start = sim.system.all_positions(sim.system.initial_position)
     state["nbrs"] = sim.system.neighbors.allocate(start, neighbor_capacity)
-    grad_fn = jax.jit(jax.value_and_grad(loss, has_aux=True))
-    value_fn = jax.jit(loss)
+    # The misfit alone and its forward-mode derivative take the forward run's own loops
+    # (while loops, the list loop-invariant between rebuilds: nothing is kept for a backward
+    # pass, and a while loop carries tangents as well as values); reverse mode the scans.
+    loop_series = sph_series_fn(sim, names, n_outputs, probe, seg_outputs, remat_steps=False,
+                                forward_loop=True)
+
+    def forward_loss(values, nbrs0):
+        elevation, info = loop_series(values, nbrs0)
+        return misfit_of(times, elevation, t_rec, eta_rec), info
+
+    forward = resolved_ad_mode(ad_mode, len(names)) == "forward"
+    grad_fn = jax.jit(forward_value_and_grad(forward_loss) if forward
+                      else jax.value_and_grad(loss, has_aux=True))
+    value_fn = jax.jit(forward_loss)
 
     def _checked(values):
         values = np.asarray(values, float)
@@ -342,9 +378,50 @@ def sph_misfit(scene: Scene, record_time, record_elevation, names: tuple[str, ..
         value, _ = _call(value_fn, values)
         return float(value)
 
-    state.update(value_and_grad=value_and_grad, value=value, c_max=c_max)
+    state.update(value_and_grad=value_and_grad, value=value, c_max=c_max,
+                 ad_mode="forward" if forward else "reverse")
     return Misfit(names=names, scene=scene, record_time=t_rec, record_elevation=eta_rec,
                   window=window, times=times, _state=state)
+
+
+def _check_ad_mode(ad_mode: str) -> None:
+    if ad_mode not in AD_MODES:
+        raise CalibrationError(f"--ad-mode: {ad_mode!r} is not one of {', '.join(AD_MODES)}")
+
+
+def resolved_ad_mode(ad_mode: str, n_params: int) -> str:
+    """"forward" or "reverse": ``ad_mode`` with "auto" resolved for ``n_params`` parameters
+    (forward mode up to FORWARD_MODE_MAX_PARAMS)."""
+    _check_ad_mode(ad_mode)
+    if ad_mode == "auto":
+        return "forward" if n_params <= FORWARD_MODE_MAX_PARAMS else "reverse"
+    return ad_mode
+
+
+def forward_value_and_grad(loss):
+    """Forward-mode ``value_and_grad`` of ``loss(values (K,), *args) -> (scalar, aux)``:
+    ((value, aux), dvalue/dvalues (K,)): one run carrying one tangent (``jax.jvp``) per unit
+    vector, one after another (``lax.map``; each run recomputes the values: measured on the
+    Faltinsen scene at dx = 0.02, K tangents batched by ``jax.vmap`` in one run cost more,
+    6.0x and 11.7x a forward run for K = 2 and 3, than K runs of one). The pair sums
+    reduce their tangents in one pass (:func:`~jaxslosh.sph.forces.tangent_sums_fused`)."""
+    from jaxslosh.sph.forces import tangent_sums_fused
+
+    def value_and_grad(values, *args):
+        values = jnp.asarray(values)
+
+        def along(tangent):
+            return jax.jvp(lambda v: loss(v, *args), (values,), (tangent,), has_aux=True)
+
+        with tangent_sums_fused():
+            if values.shape[0] == 1:
+                value, slope, aux = along(jnp.ones_like(values))
+                return (value, aux), slope[None]
+            value, slope, aux = jax.lax.map(along, jnp.eye(values.shape[0],
+                                                           dtype=values.dtype))
+        return (value[0], jax.tree.map(lambda x: x[0], aux)), slope
+
+    return value_and_grad
 
 
 def _max_sound_speed(sim) -> float:
@@ -401,22 +478,26 @@ def modal_misfit(scene: Scene, record_time, record_elevation, window: tuple[floa
 @with_float64
 def make_misfit(scene: Scene, record: str | Path | None, names, window=None,
                 neighbor_capacity: int | None = None,
-                segment: float | None = DEFAULT_SEGMENT) -> Misfit:
+                segment: float | None = DEFAULT_SEGMENT, ad_mode: str = "auto") -> Misfit:
     """Check the input and build the :class:`Misfit` of the scene's tier. ``record`` is a
     CSV path (default: the scene's [record] file); ``window`` (t0, t1) in s defaults to the
-    scene's [record] window clipped to the run. ``segment`` (s, SPH) truncates the adjoint
-    (None or 0: the exact derivative of the run)."""
+    scene's [record] window clipped to the run. ``segment`` (s, SPH) truncates the derivative
+    (None or 0: the exact derivative of the run); ``ad_mode`` (SPH: "auto", "forward",
+    "reverse") is how it is taken (module docstring)."""
     names = tuple(names)
     tier = _tier(scene, names)
+    _check_ad_mode(ad_mode)
     t_rec, eta_rec = load_record(_record_path(scene, record))
     return _build_misfit(tier, scene, t_rec, eta_rec, names, _window(scene, window, t_rec),
-                         neighbor_capacity, segment)
+                         neighbor_capacity, segment, ad_mode)
 
 
-def _build_misfit(tier, scene, t_rec, eta_rec, names, window, capacity, segment) -> Misfit:
+def _build_misfit(tier, scene, t_rec, eta_rec, names, window, capacity, segment,
+                  ad_mode="auto") -> Misfit:
     if tier == "modal":
         return modal_misfit(scene, t_rec, eta_rec, window, names=names)
-    return sph_misfit(scene, t_rec, eta_rec, names, window, capacity, segment=segment)
+    return sph_misfit(scene, t_rec, eta_rec, names, window, capacity, segment=segment,
+                      ad_mode=ad_mode)
 
 
 def _probe_index(scene: Scene, probe: int | None = None) -> int:
@@ -487,7 +568,8 @@ def calibrate(scene: Scene, record: str | Path | None = None,
               iterations: int = 10, learning_rate: float = 0.25, out: str | Path | None = None,
               progress: bool = True, evaluate: bool = True,
               neighbor_capacity: int | None = None,
-              segment: float | None = DEFAULT_SEGMENT) -> CalibrationResult:
+              segment: float | None = DEFAULT_SEGMENT,
+              ad_mode: str = "auto") -> CalibrationResult:
     """Fit ``params`` (names, or "name=start" strings) of ``scene`` to a probe record by
     ``iterations`` Adam steps on log p (step ``learning_rate`` in log units).
 
@@ -497,7 +579,9 @@ def calibrate(scene: Scene, record: str | Path | None = None,
     starting and calibrated scenes (``out/before``, ``out/after``) with RMS error and
     correlation on the fitting window and on the held-out rest of the record, and the PNGs
     ``out/loss.png`` and ``out/probe.png``. ``segment`` (s) truncates the SPH adjoint every
-    that many seconds (0 or None: exact; see the module docstring). Bad input raises
+    that many seconds (0 or None: exact; see the module docstring); ``ad_mode`` (SPH:
+    "auto", "forward", "reverse") is how the derivative is taken (module docstring; "auto":
+    forward mode for up to FORWARD_MODE_MAX_PARAMS parameters). Bad input raises
     :class:`CalibrationError` (or :class:`~jaxslosh.scene.SceneError`,
     :class:`~jaxslosh.output.records.RecordError`) before any compute.
     """
@@ -512,6 +596,7 @@ def calibrate(scene: Scene, record: str | Path | None = None,
         raise CalibrationError(f"--iterations: must be a whole number >= 0, got {iterations}")
     if segment is not None and not (segment >= 0 and math.isfinite(segment)):
         raise CalibrationError(f"--segment: must be >= 0 s (0 = exact adjoint), got {segment}")
+    _check_ad_mode(ad_mode)
     if not (learning_rate > 0 and math.isfinite(learning_rate)):
         raise CalibrationError(f"--learning-rate: must be positive, got {learning_rate}")
     start = {}
@@ -536,14 +621,17 @@ def calibrate(scene: Scene, record: str | Path | None = None,
         say(f"{scene.name}: forward run of the starting scene ({_fmt(start)})")
         before = _evaluate(scene, out / "before", (t_rec, eta_rec), window, progress)
         capacity = capacity or before.get("neighbor_capacity")
-    misfit = _build_misfit(tier, scene, t_rec, eta_rec, names, window, capacity, segment)
+    misfit = _build_misfit(tier, scene, t_rec, eta_rec, names, window, capacity, segment,
+                           ad_mode)
 
     optimiser = optax.adam(learning_rate)
     u = jnp.log(jnp.asarray([start[n] for n in names], jnp.float64))
     opt_state = optimiser.init(u)
     rows: list[dict] = []
+    how = misfit._state.get("ad_mode")
     say(f"calibrating {', '.join(names)} on {window[0]:g}-{window[1]:g} s "
-        f"({len(misfit.record_time)} record points), {iterations} Adam steps")
+        f"({len(misfit.record_time)} record points), {iterations} Adam steps"
+        + (f", {how}-mode derivative" if how else ""))
     for it in range(iterations + 1):
         values = np.exp(np.asarray(u))
         t0 = wallclock.perf_counter()
@@ -584,6 +672,7 @@ def calibrate(scene: Scene, record: str | Path | None = None,
                       dict(optimizer="adam", learning_rate=learning_rate,
                            iterations=iterations, parameterisation="log",
                            adjoint_segment_s=float(segment or 0.0),
+                           ad_mode=misfit._state.get("ad_mode", "reverse"),
                            record_file=str(record_path)),
                       runs={label: ev for label, ev in (("before", before), ("after", after))
                             if ev is not None})
