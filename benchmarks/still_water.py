@@ -11,9 +11,15 @@ standard deviation, and the mid-tank probe's mean and standard deviation (mm). A
 scheme reads zero throughout; a float64 run of this mirror-symmetric lattice keeps the
 antisymmetric part at zero to the bit, so float32 against float64 tells round-off's share.
 
+With ``--rows`` it reports instead, for the settled state itself (no run after it), each
+particle row from the free surface down: the density's excess over the continuum's
+hydrostatic density rho0 (1 + rho0 g (d - z) / B)^(1/gamma) and the density diffusion's rate
+there (kg/m^3 and kg/m^3/s, row means). A diffusion whose still state is a fixed point has
+zero rate in every row.
+
     python benchmarks/still_water.py [--dx 0.04] [--dtype float32 float64]
         [--diffusion antuono none] [--alpha 0.002] [--delta 0.1] [--settle 1] [--duration 4]
-        [--json FILE]
+        [--rows N] [--json FILE]
 """
 
 from __future__ import annotations
@@ -58,6 +64,47 @@ def still_run(dx: float, dtype: str, diffusion: str, alpha: float, settle: float
     return rows
 
 
+def settled_rows(dx: float, dtype: str, diffusion: str, alpha: float, settle: float,
+                 delta: float, n_rows: int) -> list[dict]:
+    """The settled state's density excess over hydrostatics and diffusion rate, per particle
+    row from the surface down (module docstring)."""
+    import numpy as np
+
+    from jaxslosh.engine.program import case_inputs
+    from jaxslosh.sph.forces import GAMMA
+    from jaxslosh.studies.run import make_simulation
+
+    scene = jaxslosh.load_scene(CONFIG, {
+        "numerics.dx": dx, "numerics.dtype": dtype, "numerics.density_diffusion": diffusion,
+        "numerics.alpha": alpha, "numerics.delta": delta, "numerics.settle": settle,
+        "surge.amplitude": 1e-12})
+    sim = make_simulation(scene, energy_budget=False)
+    system = sim.system
+    inputs = case_inputs(scene, system)
+    start = system.all_positions(system.initial_position)
+    settled = sim.settled(inputs, system.neighbors.allocate(start))
+    nbrs = system.neighbors.allocate(system.all_positions(settled.position))
+    _, rate, _ = system.density_rates(system.params, settled.position, settled.velocity,
+                                      settled.density, nbrs.idx)
+    z = np.asarray(settled.position[:, 1])
+    rho = np.asarray(settled.density)
+    rate = np.zeros_like(rho) if rate is None else np.asarray(rate)
+    rho0, g, depth = scene.fluid.density, scene.fluid.gravity, scene.fluid.depth
+    tait_b = rho0 * scene.sound_speed**2 / GAMMA
+    excess = rho - rho0 * (1.0 + rho0 * g * (depth - z) / tait_b) ** (1.0 / GAMMA)
+    row = np.round((depth - z) / system.spacing[1] - 0.5).astype(int)   # 0: the top row
+    out = []
+    for k in range(n_rows):
+        m = row == k
+        out.append(dict(dx=dx, dtype=dtype, density_diffusion=diffusion, delta=delta,
+                        alpha=alpha, settle_s=settle, row_from_top=k,
+                        z_m=round(float(z[m].mean()), 4), particles=int(m.sum()),
+                        density_excess=round(float(excess[m].mean()), 5),
+                        diffusion_rate=round(float(rate[m].mean()), 4),
+                        diffusion_rate_max=round(float(np.abs(rate[m]).max()), 4)))
+    return out
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dx", type=float, nargs="+", default=[0.04])
@@ -71,6 +118,8 @@ def main(argv=None) -> None:
     ap.add_argument("--settle", type=float, default=1.0)
     ap.add_argument("--duration", type=float, default=4.0)
     ap.add_argument("--windows", type=float, nargs="+", default=[0, 0.5, 1, 2, 3, 4])
+    ap.add_argument("--rows", type=int, default=0, help="report the settled state's first "
+                    "N particle rows from the surface instead of running (module docstring)")
     ap.add_argument("--json")
     ap.add_argument("--out")
     args = ap.parse_args(argv)
@@ -79,8 +128,12 @@ def main(argv=None) -> None:
     def rows():
         for dx, dtype, diffusion, alpha, delta in itertools.product(
                 args.dx, args.dtype, args.diffusion, args.alpha, args.delta):
-            yield from still_run(dx, dtype, diffusion, alpha, args.settle, args.duration,
-                                 args.windows, out, delta)
+            if args.rows:
+                yield from settled_rows(dx, dtype, diffusion, alpha, args.settle, delta,
+                                        args.rows)
+            else:
+                yield from still_run(dx, dtype, diffusion, alpha, args.settle, args.duration,
+                                     args.windows, out, delta)
 
     report(rows(), args.json)
 
