@@ -71,7 +71,7 @@ def settled_rows(dx: float, dtype: str, diffusion: str, alpha: float, settle: fl
     import numpy as np
 
     from jaxslosh.engine.program import case_inputs
-    from jaxslosh.sph.forces import GAMMA
+    from jaxslosh.sph.forces import density_from_pressure
     from jaxslosh.studies.run import make_simulation
 
     scene = jaxslosh.load_scene(CONFIG, {
@@ -90,8 +90,7 @@ def settled_rows(dx: float, dtype: str, diffusion: str, alpha: float, settle: fl
     rho = np.asarray(settled.density)
     rate = np.zeros_like(rho) if rate is None else np.asarray(rate)
     rho0, g, depth = scene.fluid.density, scene.fluid.gravity, scene.fluid.depth
-    tait_b = rho0 * scene.sound_speed**2 / GAMMA
-    excess = rho - rho0 * (1.0 + rho0 * g * (depth - z) / tait_b) ** (1.0 / GAMMA)
+    excess = rho - np.asarray(density_from_pressure(rho0 * g * (depth - z), system.params))
     row = np.round((depth - z) / system.spacing[1] - 0.5).astype(int)   # 0: the top row
     out = []
     for k in range(n_rows):

@@ -160,17 +160,19 @@ def test_modal_damping_gradient_and_recovery(tmp_path):
     (["numerics.alpha", "numerics.alpha"], None, "--param: a parameter is given twice"),
     (["numerics.alpha"], (5.0, 2.0), "--window 5.0 2.0: needs 0 <= t0 < t1"),
     (["numerics.alpha"], (20.0, 30.0), "--window 20.0 30.0: fewer than two record points"),
-    (["numerics.alpha"], "ad_mode", "--ad-mode: 'backward' is not one of auto, forward, "
-     "reverse"),
 ])
 def test_bad_calibration_input_names_the_option(params, window, message, tmp_path):
-    extra = {}
-    if window == "ad_mode":
-        window, extra = None, {"ad_mode": "backward"}
     with pytest.raises(CalibrationError) as err:
-        calibrate(coarse(), params=params, window=window, out=tmp_path, progress=False,
-                  **extra)
+        calibrate(coarse(), params=params, window=window, out=tmp_path, progress=False)
     assert str(err.value).startswith(message), str(err.value)
+
+
+def test_bad_ad_mode_names_the_option(tmp_path):
+    with pytest.raises(CalibrationError) as err:
+        calibrate(coarse(), params=["numerics.alpha"], out=tmp_path, progress=False,
+                  ad_mode="backward")
+    assert str(err.value).startswith("--ad-mode: 'backward' is not one of auto, forward, "
+                                     "reverse"), str(err.value)
 
 
 def test_parse_param():

@@ -137,11 +137,6 @@ class PairGeometry:
         """r_i - r_j (R, K, 2) in m (stacked from the planar components)."""
         return jnp.stack([self.dx, self.dz], axis=-1)
 
-    @property
-    def v_ij(self):
-        """v_i - v_j (R, K, 2) in m/s (stacked from the planar components)."""
-        return jnp.stack([self.vx, self.vz], axis=-1)
-
     def dot_r(self, ax, az):
         """a_ij . r_ij (R, K) of a vector field given by its components (broadcastable to
         (R, K); e.g. a row's (R, 1) or a pair's (R, K))."""
@@ -376,11 +371,10 @@ def _row_sums_jvp(primals, tangents):
     # The derivative of a sum is the sum of the tangents. By default written as plain sums:
     # transposable (reverse mode) and defined for tangents that are symbolically zero (JAX's
     # rule for the variadic reduce is not, e.g. for pair terms that do not depend on the
-    # parameter at t = 0). Under tangent_sums_fused (forward mode) in the primals' reduction.
+    # parameter at t = 0). Under tangent_sums_fused (forward mode) the tangents go into one
+    # variadic reduction of their own, fused with their producers (apart from the values':
+    # as fast as one reduction of both, measured at dx = 0.02).
     if _FUSED_TANGENTS.get():
-        # The tangents in one reduction of their own: fused with their producers, and apart
-        # from the values so that a vmap over the tangents (several parameters) leaves the
-        # values unbatched (as fast as one reduction of both, measured at dx = 0.02).
         return row_sums(*primals), _variadic_row_sums(tangents)
     return row_sums(*primals), tuple(jnp.sum(t, axis=1) for t in tangents)
 

@@ -317,29 +317,26 @@ def sph_misfit(scene: Scene, record_time, record_elevation, names: tuple[str, ..
                                     window, times[-1])
     probe = _probe_index(scene, probe)
     seg_outputs = (int(round(segment / run.output_interval)) or 1) if segment else None
-    series = sph_series_fn(sim, names, n_outputs, probe, seg_outputs)
     c_max = _max_sound_speed(sim)
     state: dict = {}
 
-    def loss(values, nbrs0):
-        elevation, info = series(values, nbrs0)
-        return misfit_of(times, elevation, t_rec, eta_rec), info
+    def loss_of(**loops):
+        series = sph_series_fn(sim, names, n_outputs, probe, seg_outputs, **loops)
+
+        def loss(values, nbrs0):
+            elevation, info = series(values, nbrs0)
+            return misfit_of(times, elevation, t_rec, eta_rec), info
+        return loss
 
     start = sim.system.all_positions(sim.system.initial_position)
     state["nbrs"] = sim.system.neighbors.allocate(start, neighbor_capacity)
     # The misfit alone and its forward-mode derivative take the forward run's own loops
     # (while loops, the list loop-invariant between rebuilds: nothing is kept for a backward
     # pass, and a while loop carries tangents as well as values); reverse mode the scans.
-    loop_series = sph_series_fn(sim, names, n_outputs, probe, seg_outputs, remat_steps=False,
-                                forward_loop=True)
-
-    def forward_loss(values, nbrs0):
-        elevation, info = loop_series(values, nbrs0)
-        return misfit_of(times, elevation, t_rec, eta_rec), info
-
+    forward_loss = loss_of(remat_steps=False, forward_loop=True)
     forward = resolved_ad_mode(ad_mode, len(names)) == "forward"
     grad_fn = jax.jit(forward_value_and_grad(forward_loss) if forward
-                      else jax.value_and_grad(loss, has_aux=True))
+                      else jax.value_and_grad(loss_of(), has_aux=True))
     value_fn = jax.jit(forward_loss)
 
     def _checked(values):
