@@ -57,7 +57,7 @@ def test_forward_mode_equals_reverse_mode():
     """The two ways of taking the derivative (ad_mode) are the same derivative: d/d(alpha,
     delta) of a 1 s run with neighbour rebuilds, truncated every 0.5 s (the tangent reset where the
     adjoint is), forward mode (a run per tangent) against reverse mode, in float64: equal
-    to 1e-9 relative (measured 5e-15; the sums differ only in their order). With one
+    to 1e-9 relative (measured 7e-15 and 4e-14; the sums differ only in their order). With one
     parameter forward mode takes the single-tangent path; "auto" resolves by the count."""
     names = ["numerics.alpha", "numerics.delta"]
     grads = {}
