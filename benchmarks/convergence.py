@@ -15,6 +15,15 @@ modal theory is the answer. For each variant of the method and each dx this meas
   start-up waves of the initial particles, which sit on every small-amplitude result;
 - ``imbalance``: the lattice's initial vertical acceleration in the top two rows and the
   horizontal one at the free-surface corner (dx = 0.02);
+- ``bands`` (``bands_second_order``): the RMS of the difference from linear (second-order)
+  theory in frequency bands of omega / omega_1, over RMS(linear);
+- with ``--mode-probes N``, N more probes at the cell centres l (i + 1/2) / N give the
+  surface's cosine modes zeta_n(t), n = 1, 3, 5 (``modes``: SPH's amplitude against linear
+  theory's and their relative RMS difference) and a fit of zeta_1 to the forced response at
+  the forcing frequency plus the free mode-1 response (``mode1_fit``, amplitudes in mm and
+  phases in rad, for SPH and for linear theory), and per 1 s window the lag and amplitude
+  factor of SPH's zeta_1 that fit linear theory's best (``mode1_windows``);
+- ``wall_s``: the SPH run's wall time as stored in its results.h5 (``wall_time_s``);
 - from a free decay of mode 1 (initial surface 10 mm cos(pi x / l), no motion, 10 s, fitted
   a exp(-xi omega t) cos(omega t + phi) + c): ``omega_error`` (omega / omega_1 - 1) and ``xi``.
 
@@ -26,7 +35,9 @@ delta = 0.1 (the default since), "antuono" (from the lattice, alpha = 0.01: toda
 "settled_antuono" (settle 1 s) and "settled_antuono_alpha0.002" (settle 1 s, alpha = 0.002).
 The observed order between successive dx is printed per variant. Writes one JSON line per row
 (``--json`` collects them; docs/convergence.json holds the first three,
-docs/convergence_diffusion.json the last three).
+docs/convergence_diffusion.json the last three; docs/convergence_modes.json is
+settled_antuono_alpha0 with --mode-probes 58, docs/convergence_modes_variants.json the same
+with one --set each).
 
 ``--set KEY=VALUE`` (repeatable) adds scene overrides on top of every variant (for example
 ``--set numerics.delta=0.05``); the rows then name the variant with them, e.g.
@@ -34,7 +45,7 @@ docs/convergence_diffusion.json the last three).
 
     python benchmarks/convergence.py [--dx 0.04 0.03 0.02 0.015] [--variants ...]
         [--set KEY=VALUE ...] [--json docs/convergence.json] [--out runs/convergence]
-        [--no-decay] [--no-still]
+        [--no-decay] [--no-still] [--mode-probes N] [--reuse]
 """
 
 from __future__ import annotations
@@ -43,13 +54,13 @@ import argparse
 import math
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 from scipy.optimize import least_squares
 
 import jaxslosh
+from jaxslosh.output.results import load_if_complete
 from jaxslosh.scene import parse_override
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -70,37 +81,123 @@ VARIANTS = {
 }
 
 
+REUSE = False   # --reuse: take a completed run of the same scene from --out
+
+
 def _run(scene, out: Path):
-    return jaxslosh.run(scene, out=out, progress=False, plot=False)
+    """A run of ``scene`` into ``out`` (with --reuse, the completed one there if it is a run
+    of exactly this scene) and its wall time (s, as stored with the run)."""
+    done = load_if_complete(out, scene) if REUSE else None
+    res = done if done is not None else jaxslosh.run(scene, out=out, progress=False,
+                                                     plot=False)
+    return res, float(res.attrs.get("wall_time_s", float("nan")))
 
 
-def forced(dx: float, variant: str, out: Path) -> dict:
-    scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": dx, "run.output_interval": 0.01,
-                                         **VARIANTS[variant]})
-    t0 = time.perf_counter()
-    sph = _run(scene, out / f"{variant}_{dx}")
-    wall = time.perf_counter() - t0
-    lin = _run(scene.replace(model="linear"), out / f"linear_{dx}")
-    second = _run(scene.replace(model="second_order"), out / f"second_order_{dx}")
+# Frequency bands of the error (omega / omega_1): the slow level, the forcing (0.7), mode 1,
+# the second harmonic 1.4 with modes 2 (1.56) and 3 (1.94), modes 5-9, and the rest.
+BANDS = ((0.0, 0.5), (0.5, 0.85), (0.85, 1.3), (1.3, 2.5), (2.5, 5.0), (5.0, math.inf))
+
+
+def band_rms(t, error, omega1: float, norm: float) -> dict[str, float]:
+    """RMS of each frequency band of ``error`` (its mean removed; FFT over the whole series,
+    uniform ``t``) over ``norm``, keyed "lo-hi" in omega / omega_1. The bands' squares add
+    up to the variance of the error. A frequency between FFT bins (not a whole number of
+    periods in the run) leaks into the neighbouring bands: the forcing, 2.5 periods in the
+    6 s, keeps 90 % of its RMS in its band (18 % of its power leaks out)."""
+    spec = np.fft.rfft(error - np.mean(error))
+    omega = 2.0 * math.pi * np.fft.rfftfreq(len(error), t[1] - t[0]) / omega1
+    out = {}
+    for lo, hi in BANDS:
+        part = np.fft.irfft(np.where((omega >= lo) & (omega < hi), spec, 0.0), len(error))
+        out[f"{lo:g}-{hi:g}"] = float(np.sqrt(np.mean(part**2)) / norm)
+    return out
+
+
+def mode_projection(x, elevation, length: float, modes=(1, 3, 5)):
+    """Modal amplitudes zeta_n(t) = (2 / N) sum_i eta(x_i, t) cos(n pi x_i / l) of probes
+    at the N cell centres x_i = l (i + 1/2) / N (m): the cosine series of the surface."""
+    x = np.asarray(x)
+    return {n: elevation @ (2.0 / len(x) * np.cos(n * math.pi * x / length)) for n in modes}
+
+
+def mode_fit(t, zeta, omega: float, omega1: float) -> dict[str, float]:
+    """Fit zeta_1(t) = a cos(omega t) + b sin(omega t) + exp(-xi W t) (c cos W t + s sin W t)
+    + k: the forced response at the forcing frequency and the free mode-1 response (W, xi
+    fitted). Amplitudes in mm, phases in rad."""
+    def model(p):
+        a, b, c, s, w, xi, k = p
+        return (k + a * np.cos(omega * t) + b * np.sin(omega * t)
+                + np.exp(-xi * w * t) * (c * np.cos(w * t) + s * np.sin(w * t)))
+
+    p = least_squares(lambda p: model(p) - zeta, [0, 0, 0, 0, omega1, 0, 0]).x
+    return dict(forced_mm=1e3 * math.hypot(p[0], p[1]), forced_phase=math.atan2(-p[1], p[0]),
+                free_mm=1e3 * math.hypot(p[2], p[3]), free_phase=math.atan2(-p[3], p[2]),
+                free_omega_error=p[4] / omega1 - 1, free_xi=p[5])
+
+
+def window_fit(t, zeta, zeta_ref, windows=((0, 1), (1, 2), (2, 3), (3, 4), (4, 5), (5, 6))):
+    """Per time window (s), the lag (s, > 0: ``zeta`` late) and the amplitude factor that make
+    ``zeta`` fit ``zeta_ref`` best (least squares on a grid of +-0.04 s by 1 ms and of
+    0.9-1.1 by 0.0025): how the response's timing and size drift over the run."""
+    lags = np.linspace(-0.04, 0.04, 81)
+    factors = np.linspace(0.9, 1.1, 81)
+    out = []
+    for a, b in windows:
+        m = (t >= a) & (t < b)
+        shifted = np.stack([np.interp(t[m] + lag, t, zeta) for lag in lags])     # (lags, T)
+        err = ((shifted[:, None, :] / factors[None, :, None] - zeta_ref[m]) ** 2).mean(-1)
+        i, k = np.unravel_index(int(np.argmin(err)), err.shape)
+        out.append(dict(window_s=[a, b], lag_s=float(lags[i]), amplitude=float(factors[k])))
+    return out
+
+
+def forced(dx: float, variant: str, out: Path, mode_probes: int = 0) -> dict:
+    overrides = {"numerics.dx": dx, "run.output_interval": 0.01, **VARIANTS[variant]}
+    base = jaxslosh.load_scene(CONFIG, overrides)
+    l = base.tank.length
+    row_x = [l * (i + 0.5) / mode_probes for i in range(mode_probes)]
+    if mode_probes:      # probe 0 stays where the figures are measured
+        overrides["probes.x"] = [*base.probes.x, *row_x]
+    scene = jaxslosh.load_scene(CONFIG, overrides)
+    tag = f"_modes{mode_probes}" if mode_probes else ""
+    sph, wall = _run(scene, out / f"{variant}_{dx}{tag}")
+    lin, _ = _run(scene.replace(model="linear"), out / f"linear_{dx}{tag}")
+    second, _ = _run(scene.replace(model="second_order"), out / f"second_order_{dx}{tag}")
     t, e, ref = sph.probe_time, sph.elevation[:, 0], lin.elevation[:, 0]
     norm = math.sqrt(np.mean(ref**2))
     e2 = second.elevation[:, 0]
     lags = np.linspace(-0.05, 0.05, 201)
     shifted = [np.sqrt(np.mean((np.interp(t + lag, t, e) - ref) ** 2)) for lag in lags]
     best = int(np.argmin(shifted))
-    return dict(case="forced", variant=variant, dx=dx,
-                relative_rms=float(math.sqrt(np.mean((e - ref) ** 2)) / norm),
-                offset_mm=float(np.mean(e - ref) * 1e3), lag_s=float(lags[best]),
-                relative_rms_after_lag=float(shifted[best] / norm),
-                relative_rms_second_order=float(math.sqrt(np.mean((e - e2) ** 2)) / norm),
-                wall_s=round(wall, 1))
+    row = dict(case="forced", variant=variant, dx=dx,
+               relative_rms=float(math.sqrt(np.mean((e - ref) ** 2)) / norm),
+               offset_mm=float(np.mean(e - ref) * 1e3), lag_s=float(lags[best]),
+               relative_rms_after_lag=float(shifted[best] / norm),
+               relative_rms_second_order=float(math.sqrt(np.mean((e - e2) ** 2)) / norm),
+               bands=band_rms(t, e - ref, scene.omega1, norm),
+               bands_second_order=band_rms(t, e - e2, scene.omega1, norm),
+               wall_s=round(wall, 1))
+    if mode_probes:
+        n0 = len(base.probes.x)
+        z_sph = mode_projection(row_x, sph.elevation[:, n0:], l)
+        z_lin = mode_projection(row_x, lin.elevation[:, n0:], l)
+        omega = scene.motion_frequency(scene.surge)
+        row["modes"] = {
+            n: dict(ratio=float(np.dot(z_sph[n], z_lin[n]) / np.dot(z_lin[n], z_lin[n])),
+                    relative_rms=float(np.sqrt(np.mean((z_sph[n] - z_lin[n]) ** 2)
+                                               / np.mean(z_lin[n] ** 2))))
+            for n in z_sph}
+        row["mode1_fit"] = {"sph": mode_fit(t, z_sph[1], omega, scene.omega1),
+                            "linear": mode_fit(t, z_lin[1], omega, scene.omega1)}
+        row["mode1_windows"] = window_fit(t, z_sph[1], z_lin[1])
+    return row
 
 
 def still(dx: float, variant: str, out: Path) -> dict:
     scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": dx, "run.output_interval": 0.01,
                                          "run.duration": 3.0, "surge.amplitude": 1e-12,
                                          **VARIANTS[variant]})
-    e = _run(scene, out / f"still_{variant}_{dx}").elevation[:, 0]
+    e = _run(scene, out / f"still_{variant}_{dx}")[0].elevation[:, 0]
     return dict(case="still", variant=variant, dx=dx,
                 still_rms_mm=float(np.sqrt(np.mean(e**2)) * 1e3),
                 still_max_mm=float(np.max(np.abs(e)) * 1e3))
@@ -111,7 +208,7 @@ def decay(dx: float, variant: str, out: Path) -> dict:
                                          "run.duration": 10.0, "initial.surface_mode": 1,
                                          "initial.surface_amplitude": 0.01,
                                          **VARIANTS[variant]}).replace(surge=None)
-    res = _run(scene, out / f"decay_{variant}_{dx}")
+    res, _ = _run(scene, out / f"decay_{variant}_{dx}")
     t, e = res.probe_time, res.elevation[:, 0]
 
     def model(p):
@@ -168,11 +265,19 @@ def main(argv=None) -> None:
     ap.add_argument("--decay-dx", type=float, nargs="+", default=[0.04, 0.02])
     ap.add_argument("--no-decay", action="store_true")
     ap.add_argument("--no-still", action="store_true")
+    ap.add_argument("--mode-probes", type=int, default=0, metavar="N",
+                    help="forced runs: add N probes at the cell centres l (i + 1/2) / N and "
+                         "report modes 1, 3, 5 of the surface against linear theory")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a scene override added to every variant (repeatable)")
+    ap.add_argument("--reuse", action="store_true",
+                    help="take each completed run of the same scene from --out instead of "
+                         "repeating it (wall_s is then the stored run's)")
     ap.add_argument("--json")
     ap.add_argument("--out")
     args = ap.parse_args(argv)
+    global REUSE
+    REUSE = args.reuse
     extra = dict(parse_override(o) for o in args.set)
     if extra:
         suffix = "+" + "+".join(f"{k}={v}" for k, v in extra.items())
@@ -186,7 +291,7 @@ def main(argv=None) -> None:
         done = []
         for v in args.variants:
             for dx in args.dx:
-                done.append(forced(dx, v, out))
+                done.append(forced(dx, v, out, args.mode_probes))
                 yield done[-1]
             if not args.no_still:
                 yield still(0.02, v, out)
