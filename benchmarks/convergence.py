@@ -156,9 +156,8 @@ def forced(dx: float, variant: str, out: Path, mode_probes: int = 0) -> dict:
     base = jaxslosh.load_scene(CONFIG, overrides)
     l = base.tank.length
     row_x = [l * (i + 0.5) / mode_probes for i in range(mode_probes)]
-    if mode_probes:      # probe 0 stays where the figures are measured
-        overrides["probes.x"] = [*base.probes.x, *row_x]
-    scene = jaxslosh.load_scene(CONFIG, overrides)
+    # probe 0 stays where the figures are measured
+    scene = base.replace(**{"probes.x": [*base.probes.x, *row_x]}) if mode_probes else base
     tag = f"_modes{mode_probes}" if mode_probes else ""
     sph, wall = _run(scene, out / f"{variant}_{dx}{tag}")
     lin, _ = _run(scene.replace(model="linear"), out / f"linear_{dx}{tag}")
