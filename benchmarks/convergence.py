@@ -23,6 +23,15 @@ modal theory is the answer. For each variant of the method and each dx this meas
   the forcing frequency plus the free mode-1 response (``mode1_fit``, amplitudes in mm and
   phases in rad, for SPH and for linear theory), and per 1 s window the lag and amplitude
   factor of SPH's zeta_1 that fit linear theory's best (``mode1_windows``);
+- ``centre_of_mass`` (runs that store ``fluid/centre_of_mass``): the liquid's horizontal
+  centre of mass, x_c(t) - x_c(0) from the particles, against linear theory's closed form,
+  which needs no probe (x_c - l / 2 = int (x - l / 2) eta dx / (l d): mostly mode 1):
+  ``ratio`` (SPH's amplitude over linear theory's, by projection over the run),
+  ``relative_rms``, ``windows`` (lag and amplitude factor per 1 s window), the fit of
+  ``mode1_fit`` applied to x_c (``forced_ratio``, ``free_ratio`` against linear theory's
+  fit, the free part's ``free_omega_error`` and ``free_xi``), and with
+  ``--mode-probes`` ``probe_over_mass``, the amplitude the probes' surface integral gives
+  over the particles' (how much the probe reading itself adds);
 - ``wall_s``: the SPH run's wall time as stored in its results.h5 (``wall_time_s``);
 - from a free decay of mode 1 (initial surface 10 mm cos(pi x / l), no motion, 10 s, fitted
   a exp(-xi omega t) cos(omega t + phi) + c): ``omega_error`` (omega / omega_1 - 1) and ``xi``.
@@ -189,6 +198,23 @@ def forced(dx: float, variant: str, out: Path, mode_probes: int = 0) -> dict:
         row["mode1_fit"] = {"sph": mode_fit(t, z_sph[1], omega, scene.omega1),
                             "linear": mode_fit(t, z_lin[1], omega, scene.omega1)}
         row["mode1_windows"] = window_fit(t, z_sph[1], z_lin[1])
+    if sph.centre_of_mass is not None and lin.centre_of_mass is not None:
+        x_sph = sph.centre_of_mass[:, 0] - sph.centre_of_mass[0, 0]
+        x_lin = lin.centre_of_mass[:, 0] - l / 2
+        omega = scene.motion_frequency(scene.surge)
+        fit_sph, fit_lin = (mode_fit(t, x, omega, scene.omega1) for x in (x_sph, x_lin))
+        com = dict(ratio=float(np.dot(x_sph, x_lin) / np.dot(x_lin, x_lin)),
+                   relative_rms=float(np.sqrt(np.mean((x_sph - x_lin) ** 2)
+                                              / np.mean(x_lin**2))),
+                   windows=window_fit(t, x_sph, x_lin),
+                   forced_ratio=fit_sph["forced_mm"] / fit_lin["forced_mm"],
+                   free_ratio=fit_sph["free_mm"] / fit_lin["free_mm"],
+                   free_omega_error=fit_sph["free_omega_error"], free_xi=fit_sph["free_xi"])
+        if mode_probes:
+            depth = base.fluid.depth
+            x_probes = sph.elevation[:, n0:] @ (np.asarray(row_x) - l / 2) / (mode_probes * depth)
+            com["probe_over_mass"] = float(np.dot(x_probes, x_sph) / np.dot(x_sph, x_sph))
+        row["centre_of_mass"] = com
     return row
 
 

@@ -26,7 +26,9 @@ import numpy as np
 GAMMA = 7.0
 SUPPORT = 3.0
 _TAIL = math.exp(-SUPPORT**2)
-_NORM = 1.0 / (math.pi * (1.0 - (1.0 + SUPPORT**2) * _TAIL))
+# the C1-truncated Gaussian of jaxslosh.sph.kernels
+_NORM = 1.0 / (math.pi * (1.0 - _TAIL * (1.0 + (1.0 + SUPPORT**2) * SUPPORT**2
+                                        - 0.5 * SUPPORT**4)))
 F32_HALF = np.float32(0.5)
 
 
@@ -77,7 +79,7 @@ def _continuity(px, pz, vx, vz, nf, mass, rho, wall_volume, start, order,
                     r2 = rx * rx + rz * rz
                     if r2 >= r2max:
                         continue
-                    f = gfac * math.exp(-r2 / (h * h))
+                    f = gfac * (math.exp(-r2 / (h * h)) - _TAIL)
                     m = mass[j] if j < nf else rho[i] * wall_volume
                     acc += m * f * ((vx[i] - vx[j]) * rx + (vz[i] - vz[j]) * rz)
         drho[i] = acc
@@ -110,7 +112,7 @@ def _wall_pressure(px, pz, nf, rho, p, fx, fz, start, order, x0, z0, cell, ncx, 
                     r2 = rx * rx + rz * rz
                     if r2 >= r2max:
                         continue
-                    w = math.exp(-r2 / (h * h)) - _TAIL
+                    w = math.exp(-r2 / (h * h)) - _TAIL * (1.0 + SUPPORT**2 - r2 / (h * h))
                     wsum += w
                     psum += w * (p[j] + rho[j] * (fx * rx + fz * rz))
         pw[b] = max(psum / wsum, 0.0) if wsum > 0.0 else 0.0
@@ -145,7 +147,7 @@ def _momentum(px, pz, vx, vz, nf, mass_all, rho_all, p_all, c_all, start, order,
                     r2 = rx * rx + rz * rz
                     if r2 >= r2max:
                         continue
-                    f = gfac * math.exp(-r2 / (h * h))
+                    f = gfac * (math.exp(-r2 / (h * h)) - _TAIL)
                     vdr = (vx[i] - vx[j]) * rx + (vz[i] - vz[j]) * rz
                     visc = 0.0
                     if vdr < 0.0:

@@ -30,9 +30,9 @@
     jaxslosh docs [--out FILE] [--check]
         jaxslosh.scene.write_reference(FILE)          (the scene-key reference page)
     jaxslosh chart speed-accuracy [--out DIR] [--dx ...] [--small-dx ...] [--reference CONFIG]
-                   [--impact-dx ...] [--quiet]
+                   [--impact-dx ...] [--set k=v ...] [--quiet]
         jaxslosh.studies.chart.speed_accuracy(DIR, dx=..., small_dx=..., reference=CONFIG,
-                                              impact_dx=...)
+                                              impact_dx=..., overrides={k: v, ...})
     jaxslosh calibrate CONFIG [--set k=v ...] [--record CSV] --param NAME[=START]
                        [--param ...] [--window T0 T1] [--iterations N] [--learning-rate LR]
                        [--segment S] [--ad-mode auto|forward|reverse] [--out DIR]
@@ -182,6 +182,9 @@ def build_parser() -> argparse.ArgumentParser:
     ch.add_argument("--impact-dx", type=float, nargs="*", default=[0.008, 0.006, 0.004],
                     help="SPH resolutions of panel (d), SPHERIC Test 10's impact pressure "
                     "(none given: no panel d; 0.004 takes about 45 min on 2 cores)")
+    ch.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="scene-key override of every scene of the chart (repeatable), e.g. "
+                    "--set numerics.kernel=gaussian")
     ch.add_argument("--quiet", action="store_true")
     dc = sub.add_parser("docs", help="write the scene-key reference (docs/scenes.md) from the "
                         "declarations the validator uses")
@@ -254,7 +257,8 @@ def main(argv: list[str] | None = None) -> int:
                                                         small_dx=tuple(args.small_dx),
                                                         progress=not args.quiet,
                                                         reference=args.reference,
-                                                        impact_dx=tuple(args.impact_dx))
+                                                        impact_dx=tuple(args.impact_dx),
+                                                        overrides=_overrides(args.set))
             print(f"{'model':14s} {'dx':>6s} {'particles':>9s} {'wall s':>8s} {'RMS m':>8s} "
                   f"{'corr':>6s} {'err/lin':>8s} {'p RMS Pa':>9s} {'peak/sd':>7s}")
             for r in rows:
@@ -368,10 +372,16 @@ def _print_comparison(c) -> None:
               f"{r['plateau_pa']:9.1f} / {r['measured_plateau_pa']:7.1f}")
 
 
-def _scene(args):
-    from jaxslosh.scene import load_scene, parse_override
+def _overrides(items) -> dict:
+    from jaxslosh.scene import parse_override
 
-    return load_scene(args.config, dict(parse_override(o) for o in args.set))
+    return dict(parse_override(o) for o in items)
+
+
+def _scene(args):
+    from jaxslosh.scene import load_scene
+
+    return load_scene(args.config, _overrides(args.set))
 
 
 def _check(args) -> int:

@@ -40,8 +40,9 @@ def test_gradient_matches_central_differences():
     """dL/dalpha, dL/dbeta and dL/dc0 of a 1 s run (about 3000 steps, with neighbour rebuilds;
     one adjoint segment, so the exact derivative) against central differences with a 0.1 %
     step: within 5 %. The misfit is smooth in the
-    parameters except at kernel-support crossings (a jump in grad W of exp(-9) ~ 1e-4 of its
-    peak) and at the probe's sample crossings, so the two agree to about a percent."""
+    parameters except at kernel-support crossings (a jump in the second derivative of W: W
+    and grad W vanish at the cut) and at the probe's sample crossings, so the two agree to
+    about a percent."""
     misfit = make_misfit(coarse(), None,
                          ["numerics.alpha", "numerics.beta", "numerics.sound_speed"],
                          window=(0.0, 1.0))

@@ -12,6 +12,7 @@ import pytest
 import jaxslosh
 from helpers import make_scene
 from jaxslosh.modal import (
+    centre_of_mass,
     choose_model,
     closed_form_surge,
     modal_basis,
@@ -145,17 +146,49 @@ def test_auto_picks_linear_when_small_and_sph_for_the_ceiling_case(tmp_path):
     assert choose_model(falt)["model"] == "second_order"
 
 
+def test_centre_of_mass_of_the_modal_surface():
+    # The closed form (mode sums) against the midpoint rule over 4000 cells of the same
+    # surface, second-order model (mode 2 has no x moment but adds to z_c): equal to the
+    # quadrature's error, ~1e-7 of the signal.
+    scene = make_scene(model="second_order", surge={"amplitude": 0.01, "frequency_ratio": 0.9},
+                       run={"duration": 2.0, "output_interval": 0.05})
+    sol = solve_modal(scene, np.linspace(0.0, 2.0, 41), second_order=True)
+    l, d = scene.tank.length, scene.fluid.depth
+    x = (np.arange(4000) + 0.5) * l / 4000
+    eta = np.asarray(probe_elevation(scene.replace(**{"probes.x": list(x)}), sol))
+    com = np.asarray(centre_of_mass(scene, sol))
+    x_c = l / 2 + (eta @ (x - l / 2)) / 4000 / d
+    z_c = d / 2 + np.mean(eta**2, axis=1) / (2 * d)
+    assert np.abs(com[:, 0] - l / 2).max() > 1e-4            # the tank did slosh
+    np.testing.assert_allclose(com[:, 0] - l / 2, x_c - l / 2, atol=1e-7 * l)
+    np.testing.assert_allclose(com[:, 1] - d / 2, z_c - d / 2, rtol=1e-5, atol=1e-12)
+
+
 def test_sph_matches_linear_theory_at_small_amplitude(tmp_path):
     # A / l = 0.002 at 0.7 omega1: linear theory is the reference. dx = 0.03 (~1150 fluid
     # particles), the first 4 s (the largest crest comes at 3.4 s). Measured: crest 4 % low;
     # at dx = 0.04 it is 9 % low, almost all of it a 0.7 mm level offset of the probe.
     scene = jaxslosh.load_scene(CONFIGS / "small_amplitude.toml",
                                 {"numerics.dx": 0.03, "run.duration": 4.0})
+    l, d = scene.tank.length, scene.fluid.depth
+    cells = (np.arange(16) + 0.5) * l / 16          # probes 1-16 at the cell centres
+    scene = scene.replace(**{"probes.x": [*scene.probes.x, *cells]})
     sph = jaxslosh.run(scene, out=tmp_path / "sph", progress=False, plot=False)
     lin = jaxslosh.run(scene.replace(model="linear"), out=tmp_path / "lin", progress=False,
                        plot=False)
     crest_sph, crest_lin = sph.elevation[:, 0].max(), lin.elevation[:, 0].max()
     assert abs(crest_sph / crest_lin - 1.0) < 0.10
+    # The liquid's centre of mass, which needs no probe: x_c - l/2 = int (x - l/2) eta dx
+    # / (l d). SPH's particles against SPH's own surface (16 probes, midpoint rule: 0.2 % of
+    # the signal for linear theory's surface), measured 1.3 % RMS; against linear theory's
+    # closed form, 5.8 % RMS (the lattice start's lag) and 1.001 in amplitude.
+    rms = lambda a: float(np.sqrt(np.mean(a**2)))  # noqa: E731
+    x_sph = sph.centre_of_mass[:, 0] - sph.centre_of_mass[0, 0]
+    x_lin = lin.centre_of_mass[:, 0] - l / 2
+    x_surface = sph.elevation[:, 1:] @ (cells - l / 2) / (16 * d)
+    assert rms(x_sph - x_surface) < 0.04 * rms(x_lin)
+    assert rms(x_sph - x_lin) < 0.10 * rms(x_lin)
+    assert abs(np.dot(x_sph, x_lin) / np.dot(x_lin, x_lin) - 1.0) < 0.03
     # Wall pressure at mid-depth agrees too: sample by sample within the weakly-compressible
     # acoustic noise (~rho c0 dv, 1-2 % at Mach 0.1), and on average within 1 % (measured
     # +0.35 %, the same small hydrostatic bias as in still water).

@@ -44,6 +44,7 @@ def test_results_layout(cli_run):
         assert f["sensors/position"].shape == (2, 2)
         assert f["sensors/pressure"].shape == (21, 2)
         assert f["walls/position"].shape[1] == 2
+        assert f["fluid/centre_of_mass"].shape == (21, 2) and f["fluid/time"].shape == (21,)
         snaps = sorted(f["snapshots"])
         assert len(snaps) == 3  # t = 0, 0.2, 0.4
         nf = int(f.attrs["n_fluid"])

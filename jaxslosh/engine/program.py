@@ -57,7 +57,13 @@ from jaxslosh.sph.forces import (
 )
 from jaxslosh.sph.integrate import SPHState, SPHSystem, make_params, make_system
 from jaxslosh.sph.particles import initial_fluid
-from jaxslosh.sph.probes import face_nodes, make_probes, probe_elevation, sensor_readings
+from jaxslosh.sph.probes import (
+    centre_of_mass,
+    face_nodes,
+    make_probes,
+    probe_elevation,
+    sensor_readings,
+)
 
 __all__ = ["CaseInputs", "case_inputs", "stack_inputs", "rebalanced", "Simulation",
            "make_simulation", "batch_chunk", "snapshot_every", "checkpoint_every",
@@ -203,9 +209,10 @@ class Simulation:
         wetted = None
         if self.scene.sensors.partial_wetting:   # the wetted share (sensors.partial_wetting)
             wetted = wetted_wall_weight(sys.spacing, inputs.params.h,
-                                        3.0 * self.scene.smoothing_length + max(sys.spacing))
+                                        3.0 * self.scene.smoothing_length + max(sys.spacing),
+                                        inputs.params.kernel)
         read = sensor_readings(points, inputs.motion, sys.time_of(state.step), state.position,
-                               state.density, p, inputs.params.h, wetted)
+                               state.density, p, inputs.params.h, wetted, inputs.params.kernel)
         if not self.sensor_face:
             return read
         weights = self.sensor_face[1]               # the face average (sensors.face)
@@ -269,6 +276,7 @@ class Simulation:
         pressure = self.sensor_pressure(inputs, state)
         health = self.health(inputs, state, rebuilds)
         out = {"probes/elevation": self.elevation(inputs, state), "sensors/pressure": pressure,
+               "fluid/centre_of_mass": centre_of_mass(state.position, inputs.mass),
                **{f"health/{k}": health[k] for k in HEALTH_SERIES},
                "left_domain": health["left_domain"]}
         if self.track_peaks:
@@ -417,7 +425,8 @@ class Simulation:
     def series_shapes(self) -> dict[str, tuple[int, ...]]:
         """The time series of a case of this simulation: dataset name -> row shape."""
         p, s = len(self.scene.probes.x), int(self.sensor_points.shape[0])
-        shapes = {"probes/elevation": (p,), "sensors/pressure": (s,)}
+        shapes = {"probes/elevation": (p,), "sensors/pressure": (s,),
+                  "fluid/centre_of_mass": (2,)}
         if self.track_peaks:
             shapes.update({"sensors/peak_pressure": (s,), "sensors/peak_time": (s,),
                            "sensors/mean_pressure": (s,)})
@@ -493,7 +502,7 @@ def make_simulation(scene: Scene, energy_budget: bool | None = None) -> Simulati
     system = make_system(scene, energy_budget)
     n_outputs = int(round(scene.run.duration / scene.run.output_interval))
     geom = make_probes(scene.probes.x, scene.tank.length, scene.tank.height, scene.fluid.depth,
-                       scene.numerics.dx, scene.smoothing_length)
+                       scene.numerics.dx, scene.smoothing_length, scene.numerics.kernel)
     sensors = jnp.asarray(np.asarray(scene.sensors.positions, float).reshape(-1, 2),
                           system.dtype)
     face = ()

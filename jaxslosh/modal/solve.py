@@ -66,6 +66,7 @@ from jaxslosh.scene import Scene, SceneError
 from jaxslosh.sph.viscosity import boundary_layer_damping_ratio, boundary_layer_geometry
 
 __all__ = ["ModalBasis", "modal_basis", "ModalSolution", "solve_modal", "probe_elevation",
+           "centre_of_mass",
            "wall_elevation", "sensor_pressure", "closed_form_surge", "damping_ratios",
            "run_modal", "choose_model", "output_times", "LINEAR_STEEPNESS",
            "SECOND_ORDER_STEEPNESS", "HEADROOM_FRACTION"]
@@ -254,6 +255,26 @@ def wall_elevation(scene: Scene, sol: ModalSolution):
 
 
 @with_float64
+def centre_of_mass(scene: Scene, sol: ModalSolution):
+    """The liquid's centre of mass (T, 2) in m, tank frame from the inner lower left corner,
+    of the modal surface (the incompressible liquid under zeta(x', t); the SPH series
+    :func:`jaxslosh.sph.probes.centre_of_mass` measures the same thing). With
+    int_{-l/2}^{l/2} x' sin(k_n x') dx' = 2 (-1)^((n-1)/2) / k_n^2 for odd n, the even
+    mode 2 giving nothing, and the modes orthogonal over the tank:
+
+        x_c = l / 2 + (2 / (l d)) sum_n (-1)^((n-1)/2) zeta_n / k_n^2
+        z_c = d / 2 + (sum_n zeta_n^2 + beta_2^2) / (4 d)
+    """
+    basis = _scene_basis(scene)
+    depth = scene.fluid.depth
+    k = jnp.asarray(basis.k)
+    sign = jnp.asarray([(-1.0) ** i for i in range(len(basis.k))])    # (-1)^((n-1)/2)
+    x = basis.length / 2 + 2.0 / (basis.length * depth) * (sol.zeta @ (sign / k**2))
+    z = depth / 2 + (jnp.sum(sol.zeta**2, axis=-1) + sol.beta2**2) / (4.0 * depth)
+    return jnp.stack([x, z], axis=-1)
+
+
+@with_float64
 def closed_form_surge(basis: ModalBasis, amplitude: float, sigma: float, t, start: str):
     """Closed-form zeta_n(t) (T, N) for undamped surge without ramp (PHYSICS_NOTES s.2).
 
@@ -346,9 +367,12 @@ def run_modal(scene: Scene, out: str | Path | None = None, progress: bool = True
                  scene_source=scene.source or "", wall_time_s=wall)
     if choice is not None:
         attrs.update(model_requested="auto", model_reason=choice["reason"])
+    series = {"probes/elevation": elevation, "sensors/pressure": pressure,
+              "fluid/centre_of_mass": np.asarray(centre_of_mass(scene, sol))}
     writer = ResultsWriter(out / "results.h5", attrs, scene.probes.x,
-                           np.asarray(scene.sensors.positions).reshape(-1, 2), np.zeros((0, 2)))
-    writer.append(times, {"probes/elevation": elevation, "sensors/pressure": pressure})
+                           np.asarray(scene.sensors.positions).reshape(-1, 2), np.zeros((0, 2)),
+                           series={k: v.shape[1:] for k, v in series.items()})
+    writer.append(times, series)
     writer.close("completed")
     if progress:
         print(f"{scene.name}: {model} modal theory, {scene.modal_settings.modes} odd modes, "

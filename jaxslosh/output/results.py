@@ -12,6 +12,10 @@ Layout (SI units; T output times, P probes, S sensors, Nf fluid and Nw wall part
     sensors/position  (S, 2)   m, tank frame
     sensors/pressure  (T, S)   Pa (gauge)
     walls/position    (Nw, 2)  m, tank frame
+    fluid/time        (T,)     s
+    fluid/centre_of_mass (T, 2)  m, tank frame: the liquid's centre of mass (x_c, z_c); SPH:
+                               sum m_j r_j / sum m_j; modal: that of the modal surface
+                               (jaxslosh.sph.probes.centre_of_mass for what it measures)
     sensors/peak_pressure (T, S)  Pa, highest reading over every step of the interval
     sensors/peak_time (T, S)   s, when (SPH with sensors.peak_every_step)
     sensors/mean_pressure (T, S)  Pa, mean reading over the steps of the interval (the same;
@@ -210,6 +214,7 @@ class Results:
     peak_pressure: np.ndarray | None = None   # (T, S) Pa, every-step peak of each interval
     peak_time: np.ndarray | None = None       # (T, S) s
     mean_pressure: np.ndarray | None = None   # (T, S) Pa, every-step mean of each interval
+    centre_of_mass: np.ndarray | None = None  # (T, 2) m, tank frame (None: an older file)
 
     @property
     def status(self) -> str:
@@ -266,7 +271,9 @@ def load_results(path: str | Path) -> Results | SweepResults:
             sensor_time=f["sensors/time"][()], sensor_position=f["sensors/position"][()],
             pressure=f["sensors/pressure"][()], wall_position=f["walls/position"][()],
             health=health, snapshot_times=snap_t, energy=energy, peak_pressure=peaks[0],
-            peak_time=peaks[1], mean_pressure=peaks[2])
+            peak_time=peaks[1], mean_pressure=peaks[2],
+            centre_of_mass=(f["fluid/centre_of_mass"][()] if "fluid/centre_of_mass" in f
+                            else None))
 
 
 # --------------------------------------------------------------------------------------------
@@ -474,6 +481,7 @@ class SweepResults:
     peak_time: np.ndarray | None = None       # (C, T, S) s
     mean_pressure: np.ndarray | None = None   # (C, T, S) Pa, every-step mean of each interval
     statistics: dict[str, Any] | None = None  # the statistics/ group, {"probes/...": array}
+    centre_of_mass: np.ndarray | None = None  # (C, T, 2) m, tank frame
 
     @property
     def status(self) -> str:
@@ -512,6 +520,9 @@ class SweepResults:
         data = {"elevation": (("case", "time", "probe"), self.elevation),
                 "pressure": (("case", "time", "sensor"), self.pressure)}
         data.update({f"health_{k}": (("case", "time"), v) for k, v in self.health.items()})
+        if self.centre_of_mass is not None:
+            data["centre_of_mass"] = (("case", "time", "axis"), self.centre_of_mass)
+            coords["axis"] = ["x", "z"]
         return xr.Dataset(data, coords=coords, attrs={k: v for k, v in self.attrs.items()
                                                        if isinstance(v, str | int | float)})
 
@@ -539,7 +550,9 @@ def _load_sweep(path: Path, f) -> SweepResults:
         peak_time=f["sensors/peak_time"][()] if "sensors/peak_time" in f else None,
         mean_pressure=(f["sensors/mean_pressure"][()] if "sensors/mean_pressure" in f
                        else None),
-        statistics=_read_statistics(f) if "statistics" in f else None)
+        statistics=_read_statistics(f) if "statistics" in f else None,
+        centre_of_mass=(f["fluid/centre_of_mass"][()] if "fluid/centre_of_mass" in f
+                        else None))
 
 
 def _read_statistics(f) -> dict[str, Any]:

@@ -267,6 +267,10 @@ class Numerics:
     dx: float = _f("float", doc="initial particle spacing", unit="m", lo=0, lo_open=True)
     h_over_dx: float = _f("float", 1.3, doc="smoothing length h / dx (kernel support 3h)",
                           lo=0.9, hi=2.5)
+    kernel: str = _f("str", "gaussian_c1", doc="the Gaussian of eq. (10) truncated at 3h with "
+                     "W and its gradient zero at the cut (gaussian_c1), or eq. (10) as printed, "
+                     "whose gradient jumps there (gaussian: the releases before 2026-12-20; "
+                     "jaxslosh.sph.kernels)", choices=("gaussian_c1", "gaussian"))
     sound_speed: float | None = _f("float", None, doc="artificial sound speed c0 "
                                    "(or give mach)", unit="m/s", lo=0, lo_open=True)
     mach: float | None = _f("float", None, doc="sqrt(g d) / c0 (default 0.1)", lo=0,

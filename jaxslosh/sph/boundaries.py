@@ -65,7 +65,8 @@ def wall_particles(length: float, height: float, spacing: tuple[float, float], l
     return np.concatenate(parts, axis=0)
 
 
-def sensor_pressure(points, force, pos_j, rho_j, p_j, mask, h, wetted_weight=None):
+def sensor_pressure(points, force, pos_j, rho_j, p_j, mask, h, wetted_weight=None,
+                    kernel: str = "gaussian_c1"):
     """Eq. (17) at points (R, 2): kernel-weighted, hydrostatically corrected fluid pressure (Pa).
 
     ``force`` is the tank-frame body force (R, 2) at the points (m/s^2); ``pos_j, rho_j, p_j``
@@ -82,7 +83,7 @@ def sensor_pressure(points, force, pos_j, rho_j, p_j, mask, h, wetted_weight=Non
     dx = points[:, None, 0] - pos_j[..., 0]                    # r_B - r_j (m), planar
     dz = points[:, None, 1] - pos_j[..., 1]
     r2 = jnp.where(mask, dx * dx + dz * dz, 1e6)
-    w = jnp.where(mask, kernel_from_r2(r2, h), 0.0)
+    w = jnp.where(mask, kernel_from_r2(r2, h, kernel), 0.0)
     carried = p_j + rho_j * (force[:, None, 0] * dx + force[:, None, 1] * dz)
     wsum, wp = row_sums(w, w * carried)
     norm = wsum if wetted_weight is None else jnp.maximum(wsum, WETTED_SHARE * wetted_weight)
@@ -91,7 +92,8 @@ def sensor_pressure(points, force, pos_j, rho_j, p_j, mask, h, wetted_weight=Non
     return jnp.maximum(p, 0.0), wsum
 
 
-def wetted_wall_weight(spacing: tuple[float, float], h, reach: float):
+def wetted_wall_weight(spacing: tuple[float, float], h, reach: float,
+                       kernel: str = "gaussian_c1"):
     """sum_j W(r_Bj, h) (1/m^2) of the fluid lattice (``spacing`` (sx, sz) in m, particles at
     ((i + 1/2) sx, (k + 1/2) sz)) seen from a point B on a flat wall deep under the surface: a
     fully wetted half-space. ``reach`` (m, static) bounds the lattice taken (>= 3h)."""
@@ -100,4 +102,4 @@ def wetted_wall_weight(spacing: tuple[float, float], h, reach: float):
     i = (np.arange(ni) + 0.5) * sx
     k = np.arange(-nk, nk) * sz + 0.5 * sz
     r2 = (i[:, None] ** 2 + k[None, :] ** 2).ravel()
-    return jnp.sum(kernel_from_r2(jnp.asarray(r2, jnp.asarray(h).dtype), h))
+    return jnp.sum(kernel_from_r2(jnp.asarray(r2, jnp.asarray(h).dtype), h, kernel))

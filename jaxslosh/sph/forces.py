@@ -64,7 +64,8 @@ class SPHParams:
     ``balsara``, ``density_diffusion`` ("none" | "molteni" | "fourtakas" | "antuono"),
     ``spray_ambient`` (spray held at ambient pressure or above, :func:`sparse_support`),
     ``laminar`` (the laminar viscosity on) and ``boundary_layer`` (None, or the damped mode's
-    (omega_m in rad/s, G_m in 1/m, whether the front and back walls count)) are static: they
+    (omega_m in rad/s, G_m in 1/m, whether the front and back walls count)) and ``kernel``
+    (:data:`jaxslosh.sph.kernels.KERNELS`) are static: they
     change the traced program, not a value in it.
     """
 
@@ -82,6 +83,7 @@ class SPHParams:
     laminar: bool = field(default=False, metadata=dict(static=True))
     boundary_layer: tuple[float, float, bool] | None = field(default=None,
                                                              metadata=dict(static=True))
+    kernel: str = field(default="gaussian_c1", metadata=dict(static=True))
 
     @property
     def needs_neighbour_density(self) -> bool:
@@ -143,9 +145,11 @@ class PairGeometry:
         return ax * self.dx + az * self.dz
 
 
-def pair_geometry(pos_i, vel_i, pos_j, vel_j, mask, h) -> PairGeometry:
+def pair_geometry(pos_i, vel_i, pos_j, vel_j, mask, h, kernel: str = "gaussian_c1"
+                  ) -> PairGeometry:
     """The :class:`PairGeometry` of rows i (``pos_i, vel_i`` (R, 2)) against their neighbours
-    (``pos_j, vel_j`` (R, K, 2)); ``mask`` (R, K) marks real neighbours.
+    (``pos_j, vel_j`` (R, K, 2)); ``mask`` (R, K) marks real neighbours; ``kernel`` (static) one of
+    :data:`jaxslosh.sph.kernels.KERNELS`.
 
     A padded slot holds some real particle's (finite) data; its grad_factor is set to exactly
     zero, and every rate is a sum of grad_factor times finite pair terms, so padded slots add
@@ -156,7 +160,7 @@ def pair_geometry(pos_i, vel_i, pos_j, vel_j, mask, h) -> PairGeometry:
     vx = vel_i[:, None, 0] - vel_j[..., 0]
     vz = vel_i[:, None, 1] - vel_j[..., 1]
     r2 = dx * dx + dz * dz
-    factor = jnp.where(mask, kernel_gradient_factor(r2, h), 0.0)
+    factor = jnp.where(mask, kernel_gradient_factor(r2, h, kernel), 0.0)
     return PairGeometry(dx=dx, dz=dz, r2=r2, grad_factor=factor, vx=vx, vz=vz,
                         v_dot_r=vx * dx + vz * dz)
 

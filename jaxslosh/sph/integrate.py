@@ -140,7 +140,7 @@ class SPHSystem:
         force = body_force(motion, self.time_of(step), self.wall_position)
         fluid = jnp.concatenate([position, density[:, None], p_f[:, None]], axis=1)[j]
         p_w, _ = sensor_pressure(self.wall_position, force, fluid[..., :2], fluid[..., 2],
-                                 fluid[..., 3], mask, params.h)
+                                 fluid[..., 3], mask, params.h, kernel=params.kernel)
         return p_w
 
     def fluid_pairs(self, params: SPHParams, position, velocity, idx, density=None):
@@ -164,7 +164,7 @@ class SPHSystem:
                  jnp.concatenate([self.fluid_mass, jnp.zeros((nw,), density.dtype)])], axis=1))
         gathered = jnp.concatenate(columns, axis=1)[j]
         pairs = pair_geometry(position, velocity, gathered[..., :2], gathered[..., 2:4],
-                              mask, params.h)
+                              mask, params.h, params.kernel)
         return j, mask, pairs, (gathered[..., 4:] if with_thermo else None)
 
     def _continuity_masses(self, density, j):
@@ -448,6 +448,7 @@ def make_params(scene: Scene, dtype) -> SPHParams:
                      density_diffusion=scene.numerics.density_diffusion,
                      spray_ambient=scene.numerics.spray_ambient,
                      laminar=scene.numerics.laminar_viscosity,
+                     kernel=scene.numerics.kernel,
                      boundary_layer=None if damping is None else (
                          *boundary_layer_geometry(damping.mode, scene.tank.length,
                                                   scene.fluid.depth, scene.fluid.gravity),

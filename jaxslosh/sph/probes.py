@@ -37,7 +37,7 @@ from jaxslosh.sph.boundaries import sensor_pressure
 from jaxslosh.sph.kernels import SUPPORT, kernel_from_r2
 
 __all__ = ["ProbeGeometry", "make_probes", "probe_elevation", "sensor_readings", "face_nodes",
-           "FACE_NODES"]
+           "FACE_NODES", "centre_of_mass"]
 
 FACE_NODES = 5   # quadrature nodes across a transducer face
 
@@ -51,13 +51,15 @@ class ProbeGeometry:
     norm: np.ndarray         # (P, M) kernel integral inside the tank at each sample point
     depth: float
     h: float
+    kernel: str = "gaussian_c1"   # jaxslosh.sph.kernels.KERNELS
 
 
-def _kernel_np(r2, h):
-    return np.asarray(kernel_from_r2(np.asarray(r2), h))
+def _kernel_np(r2, h, kernel):
+    return np.asarray(kernel_from_r2(np.asarray(r2), h, kernel))
 
 
-def _kernel_inside(xp: float, z: np.ndarray, h: float, length: float, top: float) -> np.ndarray:
+def _kernel_inside(xp: float, z: np.ndarray, h: float, length: float, top: float,
+                   kernel: str) -> np.ndarray:
     """int over the tank [0, l] x [0, top] of W(r_k - r') dr' for points (xp, z_k)."""
     n = 121
     s = np.linspace(-SUPPORT * h, SUPPORT * h, n)
@@ -65,7 +67,7 @@ def _kernel_inside(xp: float, z: np.ndarray, h: float, length: float, top: float
     wts = np.full(n, ds)
     wts[0] = wts[-1] = 0.5 * ds  # trapezoid
     qx, qz = np.meshgrid(s, s, indexing="ij")
-    w = _kernel_np(qx**2 + qz**2, h) * wts[:, None] * wts[None, :]
+    w = _kernel_np(qx**2 + qz**2, h, kernel) * wts[:, None] * wts[None, :]
     inside_x = ((xp + qx) >= 0) & ((xp + qx) <= length)
     full = w.sum()
     out = np.empty(len(z))
@@ -75,16 +77,16 @@ def _kernel_inside(xp: float, z: np.ndarray, h: float, length: float, top: float
     return out
 
 
-def make_probes(x, length: float, height: float, depth: float, dx: float, h: float
-                ) -> ProbeGeometry:
+def make_probes(x, length: float, height: float, depth: float, dx: float, h: float,
+                kernel: str = "gaussian_c1") -> ProbeGeometry:
     """Sampling geometry for probes at positions ``x`` (m from the left wall)."""
     x = np.asarray(x, float)
     dz = 0.25 * dx
     z = (np.arange(int(np.ceil(height / dz))) + 0.5) * dz
     z = z[z < height]
-    norm = np.stack([_kernel_inside(xp, z, h, length, height) for xp in x]) if len(x) else \
+    norm = np.stack([_kernel_inside(xp, z, h, length, height, kernel) for xp in x]) if len(x) else \
         np.zeros((0, len(z)))
-    return ProbeGeometry(x=x, z=z, norm=norm, depth=depth, h=h)
+    return ProbeGeometry(x=x, z=z, norm=norm, depth=depth, h=h, kernel=kernel)
 
 
 def probe_elevation(geom: ProbeGeometry, position, volume):
@@ -97,7 +99,8 @@ def probe_elevation(geom: ProbeGeometry, position, volume):
     dx2 = (position[None, :, 0] - xs[:, None]) ** 2                      # (P, N)
     dz2 = (position[None, :, 1] - zs[:, None]) ** 2                      # (M, N)
     r2 = dx2[:, None, :] + dz2[None, :, :]                               # (P, M, N)
-    phi = jnp.sum(kernel_from_r2(r2, geom.h) * volume, axis=-1) / jnp.asarray(geom.norm, dtype)
+    phi = (jnp.sum(kernel_from_r2(r2, geom.h, geom.kernel) * volume, axis=-1)
+           / jnp.asarray(geom.norm, dtype))
     below = phi < 0.5
     m = len(geom.z)
     any_below = jnp.any(below, axis=1)
@@ -111,6 +114,22 @@ def probe_elevation(geom: ProbeGeometry, position, volume):
     surface = jnp.where(k == 0, 0.0, z_lo + frac * dz)
     surface = jnp.where(any_below, surface, zs[-1])
     return surface - geom.depth
+
+
+def centre_of_mass(position, mass):
+    """The fluid's centre of mass (2,) in m, tank frame: sum_j m_j r_j / sum_j m_j over the
+    fluid particles (spray included: it is still the tank's liquid).
+
+    It measures the surface without a probe. For an incompressible liquid of still depth d
+    under a surface eta(x), exactly (mass conservation, int eta dx = 0),
+
+        x_c - l / 2 = (1 / (l d)) int_0^l (x - l / 2) eta dx,
+        z_c - d / 2 = (1 / (2 l d)) int_0^l eta^2 dx,
+
+    so x_c weighs the odd modes by 1 / n^2 (mode 1 dominates), and M x_c'' is the sloshing
+    part of the horizontal force on the tank (N per m of breadth)."""
+    total = jnp.sum(mass)
+    return jnp.sum(mass[:, None] * position, axis=0) / total
 
 
 def face_nodes(positions, face: float, side, n: int = FACE_NODES
@@ -130,7 +149,8 @@ def face_nodes(positions, face: float, side, n: int = FACE_NODES
     return pos[:, None, :] + s[None, :, None] * along[:, None, :], w / w.sum()
 
 
-def sensor_readings(points, motion, time, position, density, pressure, h, wetted_weight=None):
+def sensor_readings(points, motion, time, position, density, pressure, h, wetted_weight=None,
+                    kernel: str = "gaussian_c1"):
     """Pressure (S,) in Pa at sensor points (S, 2), eq. (17), from all fluid particles
     (``wetted_weight``: :func:`jaxslosh.sph.boundaries.sensor_pressure`)."""
     if points.shape[0] == 0:
@@ -142,5 +162,5 @@ def sensor_readings(points, motion, time, position, density, pressure, h, wetted
     rho_j = jnp.broadcast_to(density[None], (s, n))
     p_j = jnp.broadcast_to(pressure[None], (s, n))
     mask = jnp.ones((s, n), bool)
-    p, _ = sensor_pressure(points, force, pos_j, rho_j, p_j, mask, h, wetted_weight)
+    p, _ = sensor_pressure(points, force, pos_j, rho_j, p_j, mask, h, wetted_weight, kernel)
     return p

@@ -60,20 +60,23 @@ def _run_cached(scene: Scene, out: Path, progress: bool):
 def speed_accuracy(out: str | Path = "runs/chart", dx=(0.04, 0.03, 0.02, 0.015, 0.01),
                    small_dx=(0.04, 0.03, 0.02, 0.015), progress: bool = True,
                    reference: str | Path | None = None, impact_dx=(0.008, 0.006, 0.004),
-                   impact_overrides: dict | None = None):
+                   impact_overrides: dict | None = None, overrides: dict | None = None):
     """Run (or reuse) every point, write the PNG and CSV; returns (png, csv, rows, order).
     ``reference`` is the scene file of panel (c) (default configs/small_amplitude.toml);
     ``impact_dx`` the resolutions of panel (d), SPHERIC Test 10 (empty: no panel d; on 2
     cores dx = 0.008 / 0.006 / 0.004 take about 5 / 10 / 45 minutes), ``impact_overrides``
-    further scene-key overrides of its scene (e.g. ``{"numerics.mach": 0.05}``)."""
+    further scene-key overrides of its scene (e.g. ``{"numerics.mach": 0.05}``), and
+    ``overrides`` scene-key overrides of every scene of the chart (e.g.
+    ``{"numerics.kernel": "gaussian"}``: the kernel of the releases before 2026-12-20)."""
+    overrides = dict(overrides or {})
     out = Path(out)
     rows = []
-    falt = load_scene(_config("faltinsen_T1.3.toml"))
+    falt = load_scene(_config("faltinsen_T1.3.toml"), overrides)
     t_r, e_r = load_record(resolve_record(falt.record.file, falt.source))
     cases = [("linear", None), ("second_order", None)] + [("sph", d) for d in dx]
     for model, d in cases:
         over = {"model": model} if d is None else {"numerics.dx": d}
-        scene = load_scene(_config("faltinsen_T1.3.toml"), over)
+        scene = load_scene(_config("faltinsen_T1.3.toml"), {**overrides, **over})
         tag = model if d is None else f"sph_dx{d:g}"
         res = _run_cached(scene, out / "runs" / tag, progress)
         m = compare(res.probe_time, res.elevation[:, 0], t_r, e_r, 0.0, 9.9)
@@ -83,7 +86,7 @@ def speed_accuracy(out: str | Path = "runs/chart", dx=(0.04, 0.03, 0.02, 0.015, 
                          correlation=m["correlation"], error_vs_linear="",
                          block_mean_rms_pa="", peak_error_sd=""))
     small_path = _config("small_amplitude.toml") if reference is None else Path(reference)
-    small = load_scene(small_path, {"sweep": None})
+    small = load_scene(small_path, {**overrides, "sweep": None})
     prefix = "small" if reference is None else small.name
     small_lin = _run_cached(small.replace(model="linear"), out / "runs" / f"{prefix}_linear",
                             progress)
@@ -102,7 +105,7 @@ def speed_accuracy(out: str | Path = "runs/chart", dx=(0.04, 0.03, 0.02, 0.015, 
                          peak_error_sd=""))
     for d in impact_dx:
         rows.append(_impact_point(d, out / "runs" / f"test10_dx{d:g}", progress,
-                                  impact_overrides or {}))
+                                  {**overrides, **(impact_overrides or {})}))
     order = float(np.polyfit(np.log(small_dx), np.log(errors), 1)[0]) if len(small_dx) > 1 \
         else math.nan
     out.mkdir(parents=True, exist_ok=True)

@@ -264,7 +264,13 @@ class _NullWriter:
 
 
 def _run_modal_cases(cases: list[SweepCase], writer: SweepWriter, progress: bool) -> None:
-    from jaxslosh.modal import output_times, probe_elevation, sensor_pressure, solve_modal
+    from jaxslosh.modal import (
+        centre_of_mass,
+        output_times,
+        probe_elevation,
+        sensor_pressure,
+        solve_modal,
+    )
     from jaxslosh.motion import make_motion
 
     for c in tqdm(cases, disable=not progress, desc=f"{cases[0].scene.name} (modal)"):
@@ -274,7 +280,8 @@ def _run_modal_cases(cases: list[SweepCase], writer: SweepWriter, progress: bool
                           motion=motion)
         writer.write([c.index], 0, None, {
             "probes/elevation": np.asarray(probe_elevation(sc, sol))[None],
-            "sensors/pressure": np.asarray(sensor_pressure(sc, sol, motion))[None]})
+            "sensors/pressure": np.asarray(sensor_pressure(sc, sol, motion))[None],
+            "fluid/centre_of_mass": np.asarray(centre_of_mass(sc, sol))[None]})
         writer.set_case_status(c.index, "completed")
 
 
