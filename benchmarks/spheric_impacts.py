@@ -16,7 +16,7 @@ The 100-run band (Botia-Vera et al. 2010, jaxslosh/data/spheric_test10_README.md
 docs/img/spheric_impacts.png (record, simulation, band) with ``--plot``.
 
     python benchmarks/spheric_impacts.py [--dx 0.006] [--diffusion antuono] [--mach 0.035]
-        [--breadth scene|none|B] [--json FILE] [--out runs/spheric]
+        [--breadth scene|none|B] [--kernel gaussian_c1|gaussian] [--json FILE] [--out runs/spheric]
         [--plot docs/img/spheric_impacts.png] [--duration 8.0] [--reuse]
 """
 
@@ -62,9 +62,10 @@ def metrics(t, mean, peak) -> dict:
 
 
 def simulate(dx: float, diffusion: str, duration: float, out: Path, reuse: bool = False,
-             mach: float | None = None, breadth: str = "scene") -> tuple[dict, object]:
+             mach: float | None = None, breadth: str = "scene", kernel: str = "gaussian_c1"
+             ) -> tuple[dict, object]:
     over = {"numerics.dx": dx, "run.duration": duration, "run.output_interval": 0.001,
-            "numerics.density_diffusion": diffusion}
+            "numerics.density_diffusion": diffusion, "numerics.kernel": kernel}
     if mach is not None:
         over["numerics.mach"] = mach
     if breadth == "none":
@@ -73,7 +74,8 @@ def simulate(dx: float, diffusion: str, duration: float, out: Path, reuse: bool 
         over["damping.breadth"] = float(breadth)
     scene = jaxslosh.load_scene(CONFIG, over)
     run_dir = out / (f"{diffusion}_{dx}" + ("" if mach is None else f"_mach{mach:g}")
-                     + ("" if breadth == "scene" else f"_breadth_{breadth}"))
+                     + ("" if breadth == "scene" else f"_breadth_{breadth}")
+                     + ("" if kernel == "gaussian_c1" else f"_kernel_{kernel}"))
     if reuse and (run_dir / "results.h5").is_file():
         res = jaxslosh.load_results(run_dir)
         if res.status == "completed" and res.attrs.get("config_toml") == \
@@ -93,8 +95,10 @@ def simulate(dx: float, diffusion: str, duration: float, out: Path, reuse: bool 
 
 def _row(res, dx: float, diffusion: str, status: str, wall: float) -> dict:
     t_rec, mean_rec, _ = measured()
-    damping = jaxslosh.scene_from_toml(res.attrs["config_toml"]).damping
+    scene = jaxslosh.scene_from_toml(res.attrs["config_toml"])
+    damping = scene.damping
     row = dict(case="simulation", dx=dx, density_diffusion=diffusion, status=status,
+               kernel=scene.numerics.kernel,
                breadth_m=None if damping is None else damping.breadth,
                sound_speed=float(res.attrs["sound_speed"]),
                wall_s=round(wall, 1), simulated_s=float(res.sensor_time[-1]),
@@ -143,6 +147,9 @@ def main(argv=None) -> None:
     ap.add_argument("--breadth", nargs="+", default=["scene"],
                     help="the tank breadth of the boundary-layer damping: 'scene' (the "
                     "scene's 0.062 m), 'none' (no [damping]: a 2D tank) or a value in m")
+    ap.add_argument("--kernel", nargs="+", default=["gaussian_c1"],
+                    choices=["gaussian_c1", "gaussian"],
+                    help="numerics.kernel (gaussian: eq. (10) as printed, before 2026-12-20)")
     ap.add_argument("--out", default="runs/spheric")
     ap.add_argument("--json")
     ap.add_argument("--plot")
@@ -156,11 +163,13 @@ def main(argv=None) -> None:
         t, mean, peak = measured()
         yield dict(case="record", **metrics(t, mean, peak),
                    band_mean_pa=BAND_MEAN.tolist(), band_sd_pa=BAND_SD.tolist())
-        for diffusion, dx, mach, breadth in itertools.product(args.diffusion, args.dx,
-                                                              args.mach, args.breadth):
-            row, res = simulate(dx, diffusion, args.duration, out, args.reuse, mach, breadth)
+        for diffusion, dx, mach, breadth, kernel in itertools.product(
+                args.diffusion, args.dx, args.mach, args.breadth, args.kernel):
+            row, res = simulate(dx, diffusion, args.duration, out, args.reuse, mach, breadth,
+                                kernel)
             runs.append((f"dx {dx:g} {diffusion}" + ("" if mach is None else f" mach {mach:g}")
-                         + ("" if breadth == "scene" else f" breadth {breadth}"), res))
+                         + ("" if breadth == "scene" else f" breadth {breadth}")
+                         + ("" if kernel == "gaussian_c1" else f" {kernel}"), res))
             inside = [bool(abs(p - m) <= s) for p, m, s in
                       zip(row["peak_pa"], BAND_MEAN, BAND_SD, strict=False)]
             row["peaks_inside_band"] = inside
