@@ -166,8 +166,8 @@ def test_centre_of_mass_of_the_modal_surface():
 
 def test_sph_matches_linear_theory_at_small_amplitude(tmp_path):
     # A / l = 0.002 at 0.7 omega1: linear theory is the reference. dx = 0.03 (~1150 fluid
-    # particles), the first 4 s (the largest crest comes at 3.4 s). Measured: crest 4 % low;
-    # at dx = 0.04 it is 9 % low, almost all of it a 0.7 mm level offset of the probe.
+    # particles), the first 4 s (the largest crest comes at 3.4 s). Measured: crest 1.3 %
+    # high (4 % with the kernel of eq. (10) as printed).
     scene = jaxslosh.load_scene(CONFIGS / "small_amplitude.toml",
                                 {"numerics.dx": 0.03, "run.duration": 4.0})
     l, d = scene.tank.length, scene.fluid.depth
@@ -180,8 +180,9 @@ def test_sph_matches_linear_theory_at_small_amplitude(tmp_path):
     assert abs(crest_sph / crest_lin - 1.0) < 0.10
     # The liquid's centre of mass, which needs no probe: x_c - l/2 = int (x - l/2) eta dx
     # / (l d). SPH's particles against SPH's own surface (16 probes, midpoint rule: 0.2 % of
-    # the signal for linear theory's surface), measured 1.3 % RMS; against linear theory's
-    # closed form, 5.8 % RMS (the lattice start's lag) and 1.001 in amplitude.
+    # the signal for linear theory's surface), measured 0.9 % RMS; against linear theory's
+    # closed form, 3.6 % RMS (mostly the lattice start's lag) and 0.996 in amplitude (1.3 %,
+    # 5.8 % and 1.001 with the kernel of eq. (10) as printed).
     rms = lambda a: float(np.sqrt(np.mean(a**2)))  # noqa: E731
     x_sph = sph.centre_of_mass[:, 0] - sph.centre_of_mass[0, 0]
     x_lin = lin.centre_of_mass[:, 0] - l / 2
