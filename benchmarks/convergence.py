@@ -172,6 +172,7 @@ def forced(dx: float, variant: str, out: Path, mode_probes: int = 0) -> dict:
     lin, _ = _run(scene.replace(model="linear"), out / f"linear_{dx}{tag}")
     second, _ = _run(scene.replace(model="second_order"), out / f"second_order_{dx}{tag}")
     t, e, ref = sph.probe_time, sph.elevation[:, 0], lin.elevation[:, 0]
+    omega = scene.motion_frequency(scene.surge)
     norm = math.sqrt(np.mean(ref**2))
     e2 = second.elevation[:, 0]
     lags = np.linspace(-0.05, 0.05, 201)
@@ -189,7 +190,6 @@ def forced(dx: float, variant: str, out: Path, mode_probes: int = 0) -> dict:
         n0 = len(base.probes.x)
         z_sph = mode_projection(row_x, sph.elevation[:, n0:], l)
         z_lin = mode_projection(row_x, lin.elevation[:, n0:], l)
-        omega = scene.motion_frequency(scene.surge)
         row["modes"] = {
             n: dict(ratio=float(np.dot(z_sph[n], z_lin[n]) / np.dot(z_lin[n], z_lin[n])),
                     relative_rms=float(np.sqrt(np.mean((z_sph[n] - z_lin[n]) ** 2)
@@ -201,7 +201,6 @@ def forced(dx: float, variant: str, out: Path, mode_probes: int = 0) -> dict:
     if sph.centre_of_mass is not None and lin.centre_of_mass is not None:
         x_sph = sph.centre_of_mass[:, 0] - sph.centre_of_mass[0, 0]
         x_lin = lin.centre_of_mass[:, 0] - l / 2
-        omega = scene.motion_frequency(scene.surge)
         fit_sph, fit_lin = (mode_fit(t, x, omega, scene.omega1) for x in (x_sph, x_lin))
         com = dict(ratio=float(np.dot(x_sph, x_lin) / np.dot(x_lin, x_lin)),
                    relative_rms=float(np.sqrt(np.mean((x_sph - x_lin) ** 2)

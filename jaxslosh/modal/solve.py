@@ -263,13 +263,12 @@ def centre_of_mass(scene: Scene, sol: ModalSolution):
     mode 2 giving nothing, and the modes orthogonal over the tank:
 
         x_c = l / 2 + (2 / (l d)) sum_n (-1)^((n-1)/2) zeta_n / k_n^2
+            = l / 2 + sum_n c_n zeta_n / (2 d)        (c_n of the module docstring)
         z_c = d / 2 + (sum_n zeta_n^2 + beta_2^2) / (4 d)
     """
     basis = _scene_basis(scene)
     depth = scene.fluid.depth
-    k = jnp.asarray(basis.k)
-    sign = jnp.asarray([(-1.0) ** i for i in range(len(basis.k))])    # (-1)^((n-1)/2)
-    x = basis.length / 2 + 2.0 / (basis.length * depth) * (sol.zeta @ (sign / k**2))
+    x = basis.length / 2 + (sol.zeta @ jnp.asarray(basis.c)) / (2.0 * depth)
     z = depth / 2 + (jnp.sum(sol.zeta**2, axis=-1) + sol.beta2**2) / (4.0 * depth)
     return jnp.stack([x, z], axis=-1)
 
