@@ -21,8 +21,8 @@ stop with a message naming the field or the step, time and cause, never a silent
 
 - too large a time step: numerics.dt above the CFL / force limit (rejected before compute);
 - too coarse a dx: fewer than 4 particles across the depth (rejected before compute);
-- too low a sound speed for the flow: mach 0.3 with a resonant 0.25 m surge (the density error
-  passes 20 % at run time: stopped with step, time and cause);
+- too low a sound speed for the flow: c0 = 8.09 m/s (sqrt(g d) / 0.3) with a resonant 0.25 m
+  surge (the density error passes 20 % at run time: stopped with step, time and cause);
 - no artificial viscosity in a violent flow (alpha = 0, resonant 0.1 m surge at the coarsest
   allowed c0): the tensile-instability regime (negative pressures, particle pairing, noise
   that grows); stopped by whichever health check it trips first;
@@ -181,11 +181,12 @@ PROVOKED = [
      lambda dx: {"numerics.dt": 3 * _limit(dx)}),
     ("too coarse a dx (3 particles across the depth)",
      lambda dx: {"numerics.dx": 0.2}),
-    ("too low a sound speed for the flow (mach 0.3, resonant 0.25 m surge)",
-     lambda dx: {"numerics.mach": 0.3, "surge.amplitude": 0.25, "surge.frequency_ratio": 1.0,
-                 "numerics.cfl": 0.5}),
-    ("no artificial viscosity in a violent flow (alpha = 0, resonant 0.1 m surge, mach 0.3)",
-     lambda dx: {"numerics.alpha": 0.0, "numerics.mach": 0.3, "surge.amplitude": 0.1,
+    ("too low a sound speed for the flow (c0 = 8.09 m/s = sqrt(g d) / 0.3, resonant 0.25 m "
+     "surge)",
+     lambda dx: {"numerics.sound_speed": 8.09, "surge.amplitude": 0.25,
+                 "surge.frequency_ratio": 1.0, "numerics.cfl": 0.5}),
+    ("no artificial viscosity in a violent flow (alpha = 0, resonant 0.1 m surge, c0 = 8.09 m/s)",
+     lambda dx: {"numerics.alpha": 0.0, "numerics.sound_speed": 8.09, "surge.amplitude": 0.1,
                  "surge.frequency_ratio": 1.0, "numerics.cfl": 0.5}),
     ("spray leaving the domain (open tank, 0.7 m walls, resonant 0.15 m surge)",
      lambda dx: {"tank.ceiling": False, "tank.height": 0.7, "surge.amplitude": 0.15,

@@ -120,7 +120,7 @@ def _wall_pressure(px, pz, nf, rho, p, fx, fz, start, order, x0, z0, cell, ncx, 
 
 @numba.njit(parallel=True, fastmath=True, cache=True)
 def _momentum(px, pz, vx, vz, nf, mass_all, rho_all, p_all, c_all, start, order, x0, z0,
-              cell, ncx, ncz, h, alpha, beta, fx, fz, ax, az):
+              cell, ncx, ncz, h, alpha, beta, wall_visc, fx, fz, ax, az):
     r2max = (SUPPORT * h) ** 2
     gfac = -2.0 * _NORM / h**4
     for i in numba.prange(nf):
@@ -154,6 +154,8 @@ def _momentum(px, pz, vx, vz, nf, mass_all, rho_all, p_all, c_all, start, order,
                         mu = h * vdr / (r2 + 0.01 * h * h)
                         visc = (-alpha * 0.5 * (ci + c_all[j]) * mu + beta * mu * mu) / (
                             0.5 * (rho_all[i] + rho_all[j]))
+                        if j >= nf:          # numerics.wall_viscosity on wall pairs
+                            visc *= wall_visc
                     coeff = mass_all[j] * (pi_term + p_all[j] / (rho_all[j] * rho_all[j])
                                            + visc) * f
                     sx += coeff * rx
@@ -177,6 +179,7 @@ class NumbaSPH:
         prm = system.params
         self.h, self.rho0, self.c0 = f32(prm.h), f32(prm.rho0), f32(prm.c0)
         self.alpha, self.beta = f32(prm.alpha), f32(prm.beta)
+        self.wall_visc = f32(prm.wall_viscosity)
         self.g = f32(system.motion.gravity)
         self.tait_b = self.rho0 * self.c0**2 / f32(GAMMA)
         lower = -np.asarray(system.neighbors.offset, float)
@@ -226,7 +229,7 @@ class NumbaSPH:
         az = np.empty(self.nf, f32)
         _momentum(px, pz, vx, vz, self.nf, m_all, rho_all, p_all, c_all, start, order,
                   self.x0, self.z0, self.cell, self.ncx, self.ncz, self.h, self.alpha,
-                  self.beta, fx, fz, ax, az)
+                  self.beta, self.wall_visc, fx, fz, ax, az)
         return np.stack([ax, az], axis=1)
 
     def run(self, pos, vel, rho, acc, steps: int, first: int = 0):

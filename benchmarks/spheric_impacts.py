@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import math
 import sys
 import time
 from pathlib import Path
@@ -62,12 +63,15 @@ def metrics(t, mean, peak) -> dict:
 
 
 def simulate(dx: float, diffusion: str, duration: float, out: Path, reuse: bool = False,
-             mach: float | None = None, breadth: str = "scene", kernel: str = "gaussian_c1"
-             ) -> tuple[dict, object]:
+             mach: float | None = None, breadth: str = "scene", kernel: str = "gaussian_c1",
+             wall_viscosity: float | None = None) -> tuple[dict, object]:
     over = {"numerics.dx": dx, "run.duration": duration, "run.output_interval": 0.001,
             "numerics.density_diffusion": diffusion, "numerics.kernel": kernel}
-    if mach is not None:
-        over["numerics.mach"] = mach
+    if mach is not None:   # c0 = sqrt(g d) / mach, as this benchmark's earlier figures
+        base = jaxslosh.load_scene(CONFIG)
+        over["numerics.sound_speed"] = math.sqrt(base.fluid.gravity * base.fluid.depth) / mach
+    if wall_viscosity is not None:
+        over["numerics.wall_viscosity"] = wall_viscosity
     if breadth == "none":
         over["damping"] = None
     elif breadth != "scene":
@@ -75,7 +79,8 @@ def simulate(dx: float, diffusion: str, duration: float, out: Path, reuse: bool 
     scene = jaxslosh.load_scene(CONFIG, over)
     run_dir = out / (f"{diffusion}_{dx}" + ("" if mach is None else f"_mach{mach:g}")
                      + ("" if breadth == "scene" else f"_breadth_{breadth}")
-                     + ("" if kernel == "gaussian_c1" else f"_kernel_{kernel}"))
+                     + ("" if kernel == "gaussian_c1" else f"_kernel_{kernel}")
+                     + ("" if wall_viscosity is None else f"_wallvisc{wall_viscosity:g}"))
     if reuse and (run_dir / "results.h5").is_file():
         res = jaxslosh.load_results(run_dir)
         if res.status == "completed" and res.attrs.get("config_toml") == \
@@ -98,7 +103,7 @@ def _row(res, dx: float, diffusion: str, status: str, wall: float) -> dict:
     scene = jaxslosh.scene_from_toml(res.attrs["config_toml"])
     damping = scene.damping
     row = dict(case="simulation", dx=dx, density_diffusion=diffusion, status=status,
-               kernel=scene.numerics.kernel,
+               kernel=scene.numerics.kernel, wall_viscosity=scene.numerics.wall_viscosity,
                breadth_m=None if damping is None else damping.breadth,
                sound_speed=float(res.attrs["sound_speed"]),
                wall_s=round(wall, 1), simulated_s=float(res.sensor_time[-1]),
@@ -143,13 +148,17 @@ def main(argv=None) -> None:
                     choices=["none", "molteni", "fourtakas", "antuono"])
     ap.add_argument("--duration", type=float, default=8.0)
     ap.add_argument("--mach", type=float, nargs="+", default=[None],
-                    help="sqrt(g d) / c0 (default: the scene's 0.035, c0 = 27.3 m/s)")
+                    help="sqrt(g d) / c0, setting numerics.sound_speed (default: the scene's "
+                    "c0 = 27.3 m/s, mach 0.035)")
     ap.add_argument("--breadth", nargs="+", default=["scene"],
                     help="the tank breadth of the boundary-layer damping: 'scene' (the "
                     "scene's 0.062 m), 'none' (no [damping]: a 2D tank) or a value in m")
     ap.add_argument("--kernel", nargs="+", default=["gaussian_c1"],
                     choices=["gaussian_c1", "gaussian"],
                     help="numerics.kernel (gaussian: eq. (10) as printed, before 2026-12-20)")
+    ap.add_argument("--wall-viscosity", type=float, nargs="+", default=[None],
+                    help="numerics.wall_viscosity, the factor on the artificial viscosity "
+                    "between fluid and wall particles (default: the scene's)")
     ap.add_argument("--out", default="runs/spheric")
     ap.add_argument("--json")
     ap.add_argument("--plot")
@@ -163,13 +172,15 @@ def main(argv=None) -> None:
         t, mean, peak = measured()
         yield dict(case="record", **metrics(t, mean, peak),
                    band_mean_pa=BAND_MEAN.tolist(), band_sd_pa=BAND_SD.tolist())
-        for diffusion, dx, mach, breadth, kernel in itertools.product(
-                args.diffusion, args.dx, args.mach, args.breadth, args.kernel):
+        for diffusion, dx, mach, breadth, kernel, wall in itertools.product(
+                args.diffusion, args.dx, args.mach, args.breadth, args.kernel,
+                args.wall_viscosity):
             row, res = simulate(dx, diffusion, args.duration, out, args.reuse, mach, breadth,
-                                kernel)
+                                kernel, wall)
             runs.append((f"dx {dx:g} {diffusion}" + ("" if mach is None else f" mach {mach:g}")
                          + ("" if breadth == "scene" else f" breadth {breadth}")
-                         + ("" if kernel == "gaussian_c1" else f" {kernel}"), res))
+                         + ("" if kernel == "gaussian_c1" else f" {kernel}")
+                         + ("" if wall is None else f" wall viscosity {wall:g}"), res))
             inside = [bool(abs(p - m) <= s) for p, m, s in
                       zip(row["peak_pa"], BAND_MEAN, BAND_SD, strict=False)]
             row["peaks_inside_band"] = inside

@@ -37,16 +37,16 @@ def central_difference(misfit, values, i, rel=1e-3):
 
 
 def test_gradient_matches_central_differences():
-    """dL/dalpha, dL/dbeta and dL/dc0 of a 1 s run (about 3000 steps, with neighbour rebuilds;
-    one adjoint segment, so the exact derivative) against central differences with a 0.1 %
-    step: within 5 %. The misfit is smooth in the
+    """dL/dalpha, dL/dbeta, dL/dc0 and dL/d(wall_viscosity) of a 1 s run (about 3000 steps,
+    with neighbour rebuilds; one adjoint segment, so the exact derivative) against central
+    differences with a 0.1 % step: within 5 %. The misfit is smooth in the
     parameters except at kernel-support crossings (a jump in the second derivative of W: W
     and grad W vanish at the cut) and at the probe's sample crossings, so the two agree to
     about a percent."""
     misfit = make_misfit(coarse(), None,
-                         ["numerics.alpha", "numerics.beta", "numerics.sound_speed"],
-                         window=(0.0, 1.0))
-    values = [0.05, 0.1, 22.0]
+                         ["numerics.alpha", "numerics.beta", "numerics.sound_speed",
+                          "numerics.wall_viscosity"], window=(0.0, 1.0))
+    values = [0.05, 0.1, 22.0, 1.0]
     loss, grad, info = misfit.value_and_grad(values)
     assert info["rebuilds"] > 0 and loss > 0
     for i, name in enumerate(misfit.names):

@@ -93,7 +93,7 @@ def test_every_series_of_a_sweep_case_equals_its_run_alone(c0_sweep, tmp_path):
 
 def test_calibration_blow_up_stops_with_the_run_message(tmp_path):
     # The blow-up scene of test_run_output (resonant 0.25 m surge, c0 = 8 m/s), to 1.6 s.
-    overrides = {"numerics.dx": 0.05, "run.duration": 1.6, "numerics.mach": 0.3,
+    overrides = {"numerics.dx": 0.05, "run.duration": 1.6, "numerics.sound_speed": 8.09,
                  "surge.amplitude": 0.25, "surge.frequency_ratio": 1.0, "numerics.cfl": 0.5,
                  "tank.ceiling": True, "numerics.dtype": "float64"}
     scene = jaxslosh.load_scene(CONFIG, overrides)

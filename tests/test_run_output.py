@@ -116,7 +116,7 @@ def test_overflow_is_recovered_and_changes_nothing(tmp_path, when):
 def test_blow_up_stops_with_step_time_and_cause_and_keeps_the_data(tmp_path):
     # Resonant surge of 0.25 m with c0 = sqrt(g d) / 0.3 = 8 m/s: the flow reaches the sound
     # speed and the weak-compressibility assumption breaks within about a second.
-    overrides = {"numerics.dx": 0.05, "run.duration": 6.0, "numerics.mach": 0.3,
+    overrides = {"numerics.dx": 0.05, "run.duration": 6.0, "numerics.sound_speed": 8.09,
                  "surge.amplitude": 0.25, "surge.frequency_ratio": 1.0, "numerics.cfl": 0.5,
                  "tank.ceiling": True}
     scene = jaxslosh.load_scene(CONFIG, overrides)

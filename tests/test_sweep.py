@@ -139,7 +139,7 @@ def test_failed_case_keeps_its_rows_and_the_others_complete(tmp_path):
     # Case 1 is the deliberately unstable scene of test_run_output (resonant 0.25 m surge,
     # c0 = 8 m/s): it fails near t = 1.1 s; case 0 (0.005 m) must not notice.
     scene = jaxslosh.load_scene(ROOT / "configs/faltinsen_T1.3.toml", {
-        "numerics.dx": 0.05, "run.duration": 1.6, "numerics.mach": 0.3, "numerics.cfl": 0.5,
+        "numerics.dx": 0.05, "run.duration": 1.6, "numerics.sound_speed": 8.09, "numerics.cfl": 0.5,
         "surge.frequency_ratio": 1.0, "tank.ceiling": True,
         "sweep.surge.amplitude": [0.005, 0.25]})
     with pytest.raises(SweepError, match=r"case 1 \(surge.amplitude=0.25\): step \d+, t = "):

@@ -69,3 +69,33 @@ def test_default_step_sits_below_the_stability_edge():
     assert dt <= time_step_limit(scene)
     assert dt * (c0 + math.sqrt(scene.fluid.gravity * scene.fluid.depth)) / h <= \
         scene.numerics.cfl + 1e-12 < STABLE_CFL
+
+
+def test_sound_speed_follows_the_speed_the_walls_can_give_the_liquid():
+    # U = max(sqrt(g d), sqrt(2 g s)), s the end walls' stroke (Scene.speed_scale); c0 = U /
+    # mach and dt = cfl h / (c0 + U). A deep tank keeps c0 = 10 sqrt(g d).
+    g = 9.81
+    deep = jaxslosh.load_scene("configs/faltinsen_T1.3.toml")
+    assert deep.speed_scale == pytest.approx(math.sqrt(g * 0.6), rel=1e-12)
+    assert deep.sound_speed == pytest.approx(10 * math.sqrt(g * 0.6), rel=1e-12)
+    # Shallow water swayed from rest by A = 0.06 m: x_s = A (cos wt - 1) sweeps s = 2 A.
+    shallow = jaxslosh.load_scene("configs/stress/shallow_bore.toml")
+    assert shallow.speed_scale == pytest.approx(math.sqrt(2 * g * 0.12), rel=1e-6)
+    assert shallow.sound_speed == pytest.approx(shallow.speed_scale / 0.1, rel=1e-12)
+    assert shallow.replace(**{"numerics.mach": 0.05}).sound_speed == \
+        pytest.approx(shallow.speed_scale / 0.05, rel=1e-12)
+    dt = default_time_step(shallow)
+    h = shallow.smoothing_length
+    assert dt * (shallow.sound_speed + shallow.speed_scale) / h <= shallow.numerics.cfl + 1e-12
+    # Pitch +-theta_a raises each end wall by (l / 2) sin theta_a: s = l sin theta_a.
+    shallow_tank = dict(fluid={"depth": 0.02}, numerics={"dx": 0.005}, run={"duration": 20.0})
+    pitched = make_scene(surge=None, pitch={"amplitude_deg": 10.0, "frequency_ratio": 1.0},
+                         **shallow_tank)
+    s = pitched.tank.length * math.sin(math.radians(10.0))
+    assert pitched.speed_scale == pytest.approx(math.sqrt(2 * g * s), rel=1e-4)
+    # An irregular sea gets the same c0 whatever its seed: s = 6 sqrt(m0).
+    sea = {"significant_amplitude": 0.05, "peak_frequency_ratio": 1.0}
+    seeds = [make_scene(surge=None, irregular_surge={**sea, "seed": k}, **shallow_tank)
+             for k in (0, 1)]
+    assert seeds[0].sound_speed == seeds[1].sound_speed
+    assert seeds[0].speed_scale == pytest.approx(math.sqrt(2 * g * 3 * 0.05), rel=0.05)

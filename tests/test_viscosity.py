@@ -2,6 +2,7 @@
 viscous decay, the boundary-layer damping against the formula it implements, the modal tier's
 damping ratios from the same formula, and the energy budget with both terms on."""
 
+import dataclasses
 import math
 
 import jax
@@ -108,3 +109,32 @@ def test_modal_damping_ratios_from_the_boundary_layers():
         assert xi[i] == pytest.approx(math.sqrt(1e-6 / (2 * omega)) * g, rel=1e-9)
     side = damping_ratios(base.replace(**{"damping.breadth": 0.5})) - plain
     assert side[0] == pytest.approx(xi[0] + math.sqrt(1e-6 / (2 * 3.7674)) / 0.5, rel=1e-3)
+
+
+def test_wall_viscosity_scales_only_the_wall_pairs_of_the_artificial_viscosity():
+    # Liquid sliding as a rigid body along the bottom (v = 0.2 m/s in x, tank at rest): every
+    # fluid pair has v_ij = 0, so eq. (9) acts only between fluid and wall particles. With
+    # numerics.wall_viscosity = 0 the acceleration is then that of alpha = 0 to round-off; the
+    # wall part is linear in the factor, and it opposes the sliding (a drag from the walls).
+    scene = jaxslosh.scene_from_dict(dict(
+        name="slide", model="sph", tank=dict(length=0.4, height=0.3), fluid=dict(depth=0.1),
+        numerics=dict(dx=0.02, alpha=0.05, dtype="float64"),
+        run=dict(duration=0.01, output_interval=0.01)))
+    system = make_system(scene)
+    state, nbrs = system.init()
+    v = jnp.zeros_like(state.velocity).at[:, 0].set(0.2)
+
+    def acc(**change):
+        params = dataclasses.replace(system.params, **{k: jnp.asarray(x, system.dtype)
+                                                       for k, x in change.items()})
+        return np.asarray(system.acceleration(params, state.position, v, state.density,
+                                              state.step, nbrs.idx))
+
+    free, no_av = acc(wall_viscosity=0.0), acc(alpha=0.0)
+    scale = np.max(np.abs(acc() - no_av))
+    assert scale > 1e-3                      # the wall pairs' part is there at factor 1 ...
+    np.testing.assert_allclose(free, no_av, rtol=0, atol=1e-12 * scale)   # ... and gone at 0
+    np.testing.assert_allclose(acc(wall_viscosity=2.0) - free, 2 * (acc() - free), rtol=1e-10,
+                               atol=1e-12 * scale)
+    near_bottom = np.asarray(state.position)[:, 1] < 3 * system.params.h
+    assert np.mean((acc() - free)[near_bottom, 0]) < 0

@@ -17,6 +17,7 @@ from jaxslosh.motion.frame import (
     load_motion_record,
     make_motion,
     max_frame_acceleration,
+    max_wall_stroke,
     record_span,
     with_record,
 )
@@ -32,7 +33,8 @@ from jaxslosh.motion.spectrum import Irregular, irregular, spectral_density
 from jaxslosh.motion.tabulated import Tabulated, tabulated
 
 __all__ = ["Motion", "body_force", "derivatives", "load_motion_record", "make_motion",
-           "max_frame_acceleration", "record_span", "has_record", "with_record", "Harmonic",
+           "max_frame_acceleration", "max_wall_stroke", "record_span", "has_record",
+           "with_record", "Harmonic",
            "harmonic", "ramp_factor",
            "MotionRecord", "MotionRecordError", "read_dualsphysics", "read_openfoam",
            "read_table", "Irregular", "irregular", "spectral_density", "Tabulated",

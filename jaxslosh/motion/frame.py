@@ -47,7 +47,8 @@ from jaxslosh.motion.spectrum import irregular
 from jaxslosh.motion.tabulated import Tabulated, tabulated
 from jaxslosh.scene import Scene
 
-__all__ = ["Motion", "make_motion", "body_force", "max_frame_acceleration", "ramp_factor",
+__all__ = ["Motion", "make_motion", "body_force", "max_frame_acceleration",
+           "max_wall_stroke", "ramp_factor",
            "load_motion_record", "record_span", "with_record", "has_record", "describe",
            "Harmonic"]
 
@@ -301,6 +302,32 @@ def _host_rates(q, t: np.ndarray):
     rate = (after - before) / (2 * step)
     acc = (after - 2 * now + before) / step**2
     return float(np.max(np.abs(rate))), float(np.max(np.abs(acc)))
+
+
+def _host_stroke(q, t: np.ndarray) -> float:
+    """The range max q - min q over the sample times (m or rad), on the host in float64
+    numpy; for an irregular sea, whose every seed must get the same sound speed, 6 sqrt(m0)
+    (three significant amplitudes 2 sqrt(m0) over two: a Gaussian sea's largest excursion in
+    N waves is about sqrt(2 ln N) sqrt(m0) to either side, 3.0 sqrt(m0) at N = 100)."""
+    if q is None:
+        return 0.0
+    if hasattr(q, "rate_bounds"):
+        return float(6.0 * np.sqrt(0.5 * np.sum(np.asarray(q.amplitude, float) ** 2)))
+    x = np.asarray(q.kinematics(t)[0] if hasattr(q, "kinematics") else q(t), float)
+    return float(np.max(x) - np.min(x))
+
+
+def max_wall_stroke(motion: Motion, duration: float, length: float) -> float:
+    """The stroke s (m) of the end walls over [0, duration]: the range of the surge x_s plus
+    the walls' vertical travel under pitch, l sin(range of theta / 2) (l sin theta_a for
+    +-theta_a). Heave moves the whole tank and none of it relative to the liquid. In shallow
+    water a wall sweeping s piles the liquid up by about s at the wall, and liquid falling
+    back from there reaches sqrt(2 g s): the speed scale of bores and run-ups
+    (:attr:`jaxslosh.scene.Scene.speed_scale`)."""
+    n = max(2000, int(200 * duration))
+    t = np.linspace(0.0, duration, n)
+    theta = min(_host_stroke(motion.pitch, t), math.pi)
+    return _host_stroke(motion.surge, t) + length * math.sin(0.5 * theta)
 
 
 def max_frame_acceleration(motion: Motion, duration: float, extent: float) -> float:

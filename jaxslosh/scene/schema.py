@@ -273,15 +273,21 @@ class Numerics:
                      "jaxslosh.sph.kernels)", choices=("gaussian_c1", "gaussian"))
     sound_speed: float | None = _f("float", None, doc="artificial sound speed c0 "
                                    "(or give mach)", unit="m/s", lo=0, lo_open=True)
-    mach: float | None = _f("float", None, doc="sqrt(g d) / c0 (default 0.1)", lo=0,
+    mach: float | None = _f("float", None, doc="U / c0, U = max(sqrt(g d), sqrt(2 g s)) with s "
+                            "the end walls' stroke (Scene.speed_scale; default 0.1)", lo=0,
                             hi=0.3, lo_open=True)
     cfl: float = _f("float", 0.35,
-                    doc="dt = cfl h / (c0 + sqrt(g d)), dt <= cfl sqrt(h / a_max)",
+                    doc="dt = cfl h / (c0 + U), dt <= cfl sqrt(h / a_max) (U: Scene.speed_scale)",
                     lo=0, hi=0.5, lo_open=True)
     dt: float | None = _f("float", None, doc="fixed time step (default: from cfl); "
                           "rejected if above the CFL/force limits", unit="s", lo=0, lo_open=True)
     alpha: float = _f("float", 0.01, doc="Monaghan artificial viscosity alpha (eq. 9)", lo=0)
     beta: float = _f("float", 0.0, doc="Monaghan artificial viscosity beta (eq. 9)", lo=0)
+    wall_viscosity: float = _f("float", 1.0, doc="factor on the artificial viscosity (eq. 9) "
+                               "between fluid and wall particles: 1 as in the paper (no-slip "
+                               "for it: a numerical wall friction, mode-1 damping ratio ~0.003 "
+                               "in the paper's tank), 0 free-slip (wall friction left to "
+                               "[damping])", lo=0)
     balsara: bool = _f("bool", False, doc="Balsara switch on the artificial viscosity")
     density_diffusion: str = _f("str", "antuono", doc="delta-SPH density diffusion in eq. (7): "
                                 "Molteni & Colagrossi (2009), its hydrostatically consistent "
@@ -558,11 +564,30 @@ class Scene:
 
     @property
     def sound_speed(self) -> float:
-        """Artificial sound speed c0 (m/s): given, or sqrt(g d) / mach (mach default 0.1)."""
+        """Artificial sound speed c0 (m/s): given, or U / mach (mach default 0.1) with U the
+        flow's speed scale :attr:`speed_scale`."""
         if self.numerics.sound_speed is not None:
             return self.numerics.sound_speed
         mach = self.numerics.mach if self.numerics.mach is not None else 0.1
-        return math.sqrt(self.fluid.gravity * self.fluid.depth) / mach
+        return self.speed_scale / mach
+
+    @property
+    def speed_scale(self) -> float:
+        """U (m/s), the flow speed that sets the default sound speed c0 = U / mach: the larger
+        of the long-wave speed sqrt(g d) and sqrt(2 g s), with s the end walls' stroke over
+        the run (:func:`jaxslosh.motion.max_wall_stroke`: the range of the surge plus l sin
+        theta_a under pitch). A wall sweeping s through shallow water piles the liquid up by
+        about s there, and liquid falling back from that height reaches sqrt(2 g s): in a
+        tank with d / l = 0.03 swayed by a stroke of four depths the bores and run-ups
+        reached 1.2-1.9 m/s, 2.2-3.5 sqrt(g d) (configs/stress/shallow_bore.toml, sqrt(2 g s)
+        = 1.53 m/s). A jet meeting a wall at speed v compresses the weakly-compressible
+        liquid by about v / c0, so c0 is held at ten times the speed the flow can reach. For
+        the deep tanks of the paper sqrt(g d) is the larger and c0 = 10 sqrt(g d) as before."""
+        from jaxslosh.motion import make_motion, max_wall_stroke
+
+        g, d = self.fluid.gravity, self.fluid.depth
+        stroke = max_wall_stroke(make_motion(self), self.run.duration, self.tank.length)
+        return max(math.sqrt(g * d), math.sqrt(2.0 * g * stroke))
 
     @property
     def wall_layers(self) -> int:

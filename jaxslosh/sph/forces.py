@@ -58,7 +58,9 @@ class SPHParams:
 
     h: smoothing length (m); rho0: reference density (kg/m^3); c0: sound speed (m/s);
     alpha, beta: artificial-viscosity coefficients of eq. (9) (dimensionless); delta: the
-    density-diffusion coefficient (dimensionless, :func:`density_diffusion_rate`); nu: the
+    density-diffusion coefficient (dimensionless, :func:`density_diffusion_rate`);
+    wall_viscosity: the factor on eq. (9) between fluid and wall particles (dimensionless:
+    1 as in the paper, 0 leaves the walls free-slip for the artificial viscosity); nu: the
     kinematic viscosity (m^2/s) of the laminar term and of the boundary-layer damping, and
     breadth: the tank breadth b (m) of the latter (:mod:`jaxslosh.sph.viscosity`).
     ``balsara``, ``density_diffusion`` ("none" | "molteni" | "fourtakas" | "antuono"),
@@ -75,6 +77,7 @@ class SPHParams:
     alpha: jax.Array
     beta: jax.Array
     delta: jax.Array = 0.0
+    wall_viscosity: jax.Array = 1.0
     nu: jax.Array = 0.0
     breadth: jax.Array = 1.0
     balsara: bool = field(default=False, metadata=dict(static=True))

@@ -269,6 +269,9 @@ class SPHSystem:
             sw_f = sw_j = None
         pressure, viscous = momentum_coefficients(geometry, density, p_f, sw_f, rho_j, p_j, m_j,
                                                   sw_j, params)
+        # The artificial viscosity against wall particles (v_w = 0), scaled by
+        # numerics.wall_viscosity: 1 as in the paper (no-slip for eq. 9), 0 free-slip.
+        viscous = jnp.where(j >= nf, params.wall_viscosity * viscous, viscous)
         body = body_force(motion, self.time_of(step), position, velocity)
         extra = []
         if params.laminar:
@@ -441,6 +444,7 @@ def make_params(scene: Scene, dtype) -> SPHParams:
     return SPHParams(h=a(scene.smoothing_length), rho0=a(scene.fluid.density),
                      c0=a(scene.sound_speed), alpha=a(scene.numerics.alpha),
                      beta=a(scene.numerics.beta), delta=a(scene.numerics.delta),
+                     wall_viscosity=a(scene.numerics.wall_viscosity),
                      nu=a(scene.fluid.viscosity),
                      breadth=a(1.0 if damping is None or damping.breadth is None
                                else damping.breadth),

@@ -3,10 +3,11 @@ validation checks a fixed ``numerics.dt`` against, and the dt a run uses (light:
 or neighbour-list code and no JAX backend, so bad input is rejected fast).
 
 The kick-drift-kick step of :mod:`jaxslosh.sph.integrate` ran stably up to CFL 0.5 (measured on
-the Faltinsen scene), so dt is bounded by 0.5 h / (c0 + sqrt(g d)) and by the force condition
+the Faltinsen scene), so dt is bounded by 0.5 h / (c0 + U) and by the force condition
 0.5 sqrt(h / a_max), a_max the largest frame acceleration over the run; ``numerics.cfl``
 (default 0.35) sets the margin below that edge. Both bounds are known before the run: the
-particle speed is estimated by the long-wave speed sqrt(g d) and the acceleration by the
+particle speed is estimated by the scene's speed scale U = max(sqrt(g d), sqrt(2 g s))
+(:attr:`jaxslosh.scene.Scene.speed_scale`, s the walls' stroke) and the acceleration by the
 frame's. A run checks the flow it actually meets against the same edge at every output: the
 effective CFL number dt (c0 + max |v|) / h and the force number dt sqrt(max |a| / h) stop it
 above 0.5 (:mod:`jaxslosh.engine.health`), as does max |v| > 0.5 c0 (weak compressibility).
@@ -27,7 +28,8 @@ STABLE_CFL = 0.5  # a fixed dt above 0.5 h / (c0 + v) is rejected as unstable
 
 
 def _reference_speed(scene: Scene) -> float:
-    return math.sqrt(scene.fluid.gravity * scene.fluid.depth)
+    """The particle speed dt is set against (m/s): the scene's flow speed scale U."""
+    return scene.speed_scale
 
 
 def _max_acceleration(scene: Scene) -> float:
@@ -45,7 +47,7 @@ def _viscous_limit(scene: Scene) -> float:
 
 
 def time_step_limit(scene: Scene) -> float:
-    """The largest stable fixed dt (s): CFL 0.5 h / (c0 + sqrt(g d)), 0.5 sqrt(h / a_max) and,
+    """The largest stable fixed dt (s): CFL 0.5 h / (c0 + U), 0.5 sqrt(h / a_max) and,
     with the laminar viscosity, 0.125 h^2 / nu."""
     h, c0 = scene.smoothing_length, scene.sound_speed
     cfl = STABLE_CFL * h / (c0 + _reference_speed(scene))

@@ -95,6 +95,8 @@ CALIBRATABLE: dict[str, tuple[str, str, str]] = {
     "numerics.sound_speed": ("sph", "artificial sound speed c0, eq. (16)", "m/s"),
     "numerics.delta": ("sph", "density-diffusion coefficient delta (with "
                        "numerics.density_diffusion)", ""),
+    "numerics.wall_viscosity": ("sph", "factor on the artificial viscosity between fluid "
+                                "and wall particles, eq. (9)", ""),
     "fluid.viscosity": ("sph", "kinematic viscosity nu of the laminar term and the [damping] "
                         "boundary layers", "m^2/s"),
     "damping.breadth": ("sph", "tank breadth b of the [damping] boundary layers", "m"),
@@ -113,7 +115,8 @@ DEFAULT_SEGMENT = 1.0
 AD_MODES = ("auto", "forward", "reverse")
 FORWARD_MODE_MAX_PARAMS = 2
 _SPH_FIELD = {"numerics.alpha": "alpha", "numerics.beta": "beta", "numerics.sound_speed": "c0",
-              "numerics.delta": "delta", "fluid.viscosity": "nu", "damping.breadth": "breadth"}
+              "numerics.delta": "delta", "numerics.wall_viscosity": "wall_viscosity",
+              "fluid.viscosity": "nu", "damping.breadth": "breadth"}
 
 
 class CalibrationError(SceneError):
@@ -154,6 +157,8 @@ def scene_value(scene: Scene, name: str) -> float:
                                    'diffusion; set numerics.density_diffusion = "antuono" '
                                    '(the default), "fourtakas" or "molteni"')
         return scene.numerics.delta
+    if name == "numerics.wall_viscosity":
+        return scene.numerics.wall_viscosity
     if name == "fluid.viscosity":
         if not scene.numerics.laminar_viscosity and scene.damping is None:
             raise CalibrationError("--param fluid.viscosity: nothing in the scene uses it; set "
