@@ -9,7 +9,9 @@ its own benchmark (benchmarks/ceiling_case.py) and is left out unless named.
     python benchmarks/stress_scenes.py [--only shallow_bore low_fill ...] [--sweeps]
         [--set KEY=VALUE ...] [--out runs/stress] [--json docs/stress_scenes.json]
 
-Measured 2026-12-20 (docs/reliability.md): every base scene completes.
+Measured 2026-12-20 (docs/reliability.md, docs/stress_scenes.json): resonance, low_fill,
+high_fill and shallow_bore complete; large_surge (ceiling impacts, density error) and pitch
+(one particle at 0.68 c0) stop at 2.6-2.8 s with their messages.
 """
 
 from __future__ import annotations
