@@ -304,6 +304,12 @@ def _host_rates(q, t: np.ndarray):
     return float(np.max(np.abs(rate))), float(np.max(np.abs(acc)))
 
 
+def _sample_times(duration: float) -> np.ndarray:
+    """The host-side sample times (s) over [0, duration] of the a-priori motion bounds: at
+    least 2000 and 200 per second."""
+    return np.linspace(0.0, duration, max(2000, int(200 * duration)))
+
+
 def _host_stroke(q, t: np.ndarray) -> float:
     """The range max q - min q over the sample times (m or rad), on the host in float64
     numpy; for an irregular sea, whose every seed must get the same sound speed, 6 sqrt(m0)
@@ -324,8 +330,7 @@ def max_wall_stroke(motion: Motion, duration: float, length: float) -> float:
     water a wall sweeping s piles the liquid up by about s at the wall, and liquid falling
     back from there reaches sqrt(2 g s): the speed scale of bores and run-ups
     (:attr:`jaxslosh.scene.Scene.speed_scale`)."""
-    n = max(2000, int(200 * duration))
-    t = np.linspace(0.0, duration, n)
+    t = _sample_times(duration)
     theta = min(_host_stroke(motion.pitch, t), math.pi)
     return _host_stroke(motion.surge, t) + length * math.sin(0.5 * theta)
 
@@ -341,8 +346,7 @@ def max_frame_acceleration(motion: Motion, duration: float, extent: float) -> fl
     at the sample times, irregular motions by their phase-independent bound
     (:meth:`Irregular.rate_bounds`), so every seed of an ensemble gets the same dt. The
     simulation itself differentiates the motion exactly."""
-    n = max(2000, int(200 * duration))
-    t = np.linspace(0.0, duration, n)
+    t = _sample_times(duration)
     _, surge_acc = _host_rates(motion.surge, t)
     _, heave_acc = _host_rates(motion.heave, t)
     rate, rate_dot = _host_rates(motion.pitch, t)

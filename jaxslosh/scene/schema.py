@@ -579,7 +579,7 @@ class Scene:
         theta_a under pitch). A wall sweeping s through shallow water piles the liquid up by
         about s there, and liquid falling back from that height reaches sqrt(2 g s): in a
         tank with d / l = 0.03 swayed by a stroke of four depths the bores and run-ups
-        reached 1.2-1.9 m/s, 2.2-3.5 sqrt(g d) (configs/stress/shallow_bore.toml, sqrt(2 g s)
+        reached 1.2-2.4 m/s, 2.2-4.4 sqrt(g d) (configs/stress/shallow_bore.toml, sqrt(2 g s)
         = 1.53 m/s). A jet meeting a wall at speed v compresses the weakly-compressible
         liquid by about v / c0, so c0 is held at ten times the speed the flow can reach. For
         the deep tanks of the paper sqrt(g d) is the larger and c0 = 10 sqrt(g d) as before."""
