@@ -84,7 +84,7 @@ def settled_rows(dx: float, dtype: str, diffusion: str, alpha: float, settle: fl
     start = system.all_positions(system.initial_position)
     settled = sim.settled(inputs, system.neighbors.allocate(start))
     nbrs = system.neighbors.allocate(system.all_positions(settled.position))
-    _, rate, _ = system.density_rates(system.params, settled.position, settled.velocity,
+    _, rate, *_ = system.density_rates(system.params, settled.position, settled.velocity,
                                       settled.density, nbrs.idx)
     z = np.asarray(settled.position[:, 1])
     rho = np.asarray(settled.density)

@@ -2,8 +2,8 @@
 
     jaxslosh run CONFIG [--set k=v ...] [--out DIR] [--no-plot] [--quiet]
         jaxslosh.run(jaxslosh.load_scene(CONFIG, {k: v, ...}), out=DIR, plot=..., progress=...)
-    jaxslosh run --resume DIR
-        jaxslosh.resume(DIR)
+    jaxslosh run --resume DIR [--set numerics.sound_speed=C]
+        jaxslosh.resume(DIR, overrides={"numerics.sound_speed": C})
     jaxslosh sweep CONFIG [--set k=v ...] [--out DIR] [--batch-size N] [--devices N]
                    [--host-devices N] [--no-plot] [--quiet] [--distributed
                    [--coordinator HOST:PORT --num-processes N --process-id I]]
@@ -79,8 +79,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a scene key (repeatable), e.g. --set numerics.dx=0.04")
     r.add_argument("--out", default=None, help="output folder (default runs/<name>/)")
     r.add_argument("--resume", default=None, metavar="DIR",
-                   help="continue the killed or interrupted run in DIR from DIR/checkpoint.h5 "
-                        "(its own scene: give no CONFIG, --set or --out)")
+                   help="continue the killed, interrupted or stopped run in DIR from "
+                        "DIR/checkpoint.h5 (its own scene: give no CONFIG or --out; --set "
+                        "only numerics.sound_speed or numerics.mach, to go on with a higher "
+                        "sound speed after a stop on weak compressibility)")
     r.add_argument("--no-plot", action="store_true", help="do not write the PNG")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     sw = sub.add_parser("sweep", help="run the cases of a scene's [sweep] table as one batch")
@@ -436,12 +438,13 @@ def _run(args) -> int:
     from jaxslosh.studies.run import SimulationError, resume, run
 
     if args.resume is not None:
-        if args.config is not None or args.set or args.out is not None:
+        if args.config is not None or args.out is not None:
             return _fail("--resume DIR continues the run in DIR with its own scene; give no "
-                         "CONFIG, --set or --out with it", 2)
+                         "CONFIG or --out with it (--set only for the sound speed: "
+                         "numerics.sound_speed or numerics.mach)", 2)
         out = Path(args.resume)
         try:
-            res = resume(out, progress=not args.quiet, plot=False)
+            res = resume(out, progress=not args.quiet, plot=False, overrides=args.set or None)
         except SimulationError as exc:
             return _run_failed(exc, out)
         except (ValueError, OSError) as exc:
@@ -481,7 +484,8 @@ def _run(args) -> int:
             corrections = "".join(
                 f", {label} {a[key]:.4g} J/m" for key, label in (
                     ("energy_diffusion_work", "density diffusion"),
-                    ("energy_spray_work", "spray rule")) if a.get(key, 0.0) != 0.0)
+                    ("energy_spray_work", "spray rule"),
+                    ("energy_restart_work", "sound-speed change")) if a.get(key, 0.0) != 0.0)
             print(f"  energy: tank work {a['energy_tank_work']:.4g} J/m, dissipated "
                   f"{a['energy_dissipation']:.4g} J/m{corrections}, budget residual at most "
                   f"{a['energy_max_abs_residual']:.3g} J/m")

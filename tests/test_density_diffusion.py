@@ -112,7 +112,7 @@ def test_the_booked_density_work_is_the_compression_energy_change():
         nbrs = system.neighbors.allocate(system.all_positions(system.initial_position))
         rho = system.initial_density * (1 + 0.005 * jnp.asarray(rng.uniform(-1, 1, 384)))
         v = jnp.asarray(rng.normal(0.0, 0.1, (384, 2)))
-        c, d, _ = system.density_rates(system.params, system.initial_position, v, rho,
+        c, d, *_ = system.density_rates(system.params, system.initial_position, v, rho,
                                        nbrs.idx)
         dt = 1e-5
         after = rho + dt * (c + d)

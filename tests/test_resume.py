@@ -107,7 +107,9 @@ def test_resume_refuses_what_it_cannot_do(config, reference, tmp_path, capsys):
     assert "already completed" in capsys.readouterr().out
     # nothing to resume, or a scene given with it: one line naming what is wrong
     for argv, word in ((["--resume", str(tmp_path)], "checkpoint"),
-                       ([str(config), "--resume", str(reference)], "give no CONFIG")):
+                       ([str(config), "--resume", str(reference)], "give no CONFIG"),
+                       (["--resume", str(reference), "--set", "numerics.dx=0.02"],
+                        "numerics.dx cannot change")):
         assert cli.main(["run", *argv, "--quiet"]) == 2
         err = capsys.readouterr().err.strip()
         assert word in err and len(err.splitlines()) == 1 and "Traceback" not in err
@@ -133,3 +135,110 @@ def test_checkpoint_is_replaced_atomically(tmp_path):
     assert ckpt.time == 0.1 and ckpt.series["time"].shape == (2,)
     assert np.array_equal(ckpt.state["position"], np.asarray(state.position))
     assert jnp.asarray(ckpt.neighbors["[0]"]).shape == nbrs.idx.shape
+
+
+def test_a_state_carried_to_another_sound_speed_keeps_its_pressures():
+    """with_sound_speed: positions, velocities and the Tait pressure (16) of every particle
+    kept to round-off, densities closer to rho0 (p = B' ((rho'/rho0)^7 - 1) with B' = 4 B),
+    the step count the caller's, and the compression energy it changes booked as
+    restart_work (exactly the change of EC, so the energy budget still closes)."""
+    import dataclasses
+
+    import jax.numpy as jnp
+
+    from jaxslosh.sph.energy import compression_energy
+    from jaxslosh.sph.forces import pressure_from_density
+    from jaxslosh.sph.integrate import make_system
+
+    scene = make_scene(surge={"amplitude": 0.01, "frequency_ratio": 1.0},
+                       numerics={"spray_ambient": True, "density_diffusion": "antuono"},
+                       run={"energy_budget": True})
+    slow = make_system(scene)
+    state, nbrs = slow.init()
+    for _ in range(50):
+        state, nbrs, _ = slow.step(state, nbrs)
+    state = dataclasses.replace(state, spray_offset=jnp.full_like(state.density, 3.0))
+    fast = make_system(scene.replace(**{"numerics.sound_speed": 2.0 * scene.sound_speed}))
+    # the particles keep their masses (the hydrostatic densities of the first c0)
+    fast = dataclasses.replace(fast, fluid_mass=slow.fluid_mass)
+    carried = fast.with_sound_speed(state, nbrs, scene.sound_speed, step=123)
+    np.testing.assert_array_equal(carried.position, state.position)
+    np.testing.assert_array_equal(carried.velocity, state.velocity)
+    p_before = np.asarray(pressure_from_density(state.density, slow.params))
+    p_after = np.asarray(pressure_from_density(carried.density, fast.params))
+    assert np.abs(p_before).max() > 1e3                       # hydrostatic: kPa
+    np.testing.assert_allclose(p_after, p_before, rtol=1e-10, atol=1e-8)
+    rho0 = float(slow.params.rho0)
+    compression = np.asarray(state.density) / rho0 - 1.0   # up to 0.94 % (hydrostatic)
+    # a quarter of it, to the Tait equation's curvature: (1 + e)^7 - 1 = 7 e (1 + 3 e + ...),
+    # 3 e = 2.8 % at the bottom
+    np.testing.assert_allclose(np.asarray(carried.density) / rho0 - 1.0, compression / 4.0,
+                               rtol=0.03, atol=1e-9)
+    np.testing.assert_allclose(carried.spray_offset, 0.75)   # 3 kg/m^3 x B / B'
+    assert int(carried.step) == 123
+    change = (compression_energy(carried.density, fast.fluid_mass, fast.params)
+              - compression_energy(state.density, slow.fluid_mass, slow.params))
+    assert float(change) < 0.0          # the same pressures at a quarter of the compression
+    assert float(carried.energy.restart_work) == pytest.approx(float(change), rel=1e-12)
+    # the rates of the step are those of the new sound speed at the carried state
+    ref = fast.acceleration(fast.params, state.position, state.velocity, carried.density, 123,
+                            nbrs.idx, parts=True)[0]
+    np.testing.assert_allclose(carried.acceleration, ref, rtol=1e-12, atol=1e-12)
+
+
+def test_a_run_stopped_on_weak_compressibility_goes_on_with_a_higher_sound_speed(tmp_path):
+    """A resonant surge of 0.12 m in the closed Faltinsen tank at dx = 0.05 with c0 = 8.09 m/s
+    (as test_run_output's provoked blow-up, half the amplitude) stops on weak
+    compressibility (density error 23.5 % at 1.92 s, measured); its message names the
+    resume with c0 doubled, and that resume runs from the last good checkpoint to the end:
+    the rows before the checkpoint kept bit for bit, one row per output time, the new sound
+    speed and time step in the attributes, the change listed, and the energy budget closing
+    across the change as well as before it."""
+    import jaxslosh
+    from jaxslosh import cli
+
+    overrides = {"numerics.dx": 0.05, "run.duration": 3.0, "numerics.sound_speed": 8.09,
+                 "surge.amplitude": 0.12, "surge.frequency_ratio": 1.0,
+                 "tank.ceiling": True, "run.checkpoint_interval": 0.2}
+    from test_run_output import CONFIG
+
+    scene = jaxslosh.load_scene(CONFIG, overrides)
+    with pytest.raises(jaxslosh.SimulationError, match="weak compressibility") as e:
+        jaxslosh.run(scene, out=tmp_path, progress=False, plot=False)
+    message = str(e.value)
+    assert f"jaxslosh run --resume {tmp_path} --set numerics.sound_speed=16.2" in message
+    ckpt = load_checkpoint(tmp_path)
+    n_kept = int(ckpt.attrs["n_rows"])
+    before, _ = _read(tmp_path / "results.h5")
+    dt_before = float(load_results(tmp_path).attrs["dt"])
+    assert cli.main(["run", "--resume", str(tmp_path), "--set", "numerics.sound_speed=16.2",
+                     "--quiet", "--no-plot"]) == 0
+    res = load_results(tmp_path)
+    assert res.status == "completed"
+    after, _ = _read(tmp_path / "results.h5")
+    times = after["probes/time"]
+    assert times[-1] == pytest.approx(3.0)
+    np.testing.assert_allclose(np.diff(times), scene.run.output_interval, rtol=1e-6)
+    for key in SERIES:
+        assert np.array_equal(after[key][:n_kept], before[key][:n_kept]), key
+    assert float(res.attrs["sound_speed"]) == pytest.approx(16.2)
+    # the time step of the new sound speed: cfl h / (c0 + U), (8.09 + 2.43) / (16.2 + 2.43) =
+    # 0.56 of the stopped run's, shortened to a whole number of steps per output (0.59)
+    from jaxslosh.sph.timestep import default_time_step
+
+    dt = default_time_step(scene.replace(**{"numerics.sound_speed": 16.2}))
+    assert float(res.attrs["dt"]) == pytest.approx(dt, rel=1e-12) and dt < 0.6 * dt_before
+    changes = np.asarray(res.attrs["sound_speed_changes"])
+    np.testing.assert_allclose(changes, [[ckpt.time, 8.09, 16.2]])
+    assert "sound_speed = 16.2" in res.attrs["config_toml"]
+    with h5py.File(tmp_path / "results.h5", "r") as f:
+        e = {k: f["energy"][k][()] for k in f["energy"]}
+    scale = np.abs(e["tank_work"]).max()
+    k = np.searchsorted(times, ckpt.time)
+    assert e["restart_work"][k + 1] < 0.0 and np.all(e["restart_work"][:k + 1] == 0.0)
+    # the budget closes after the change as it did before it (the wall-particle model's
+    # exchange, a few % of the tank's work: test_stress)
+    assert np.abs(e["residual"][k + 1:]).max() < max(0.1 * scale,
+                                                     2.0 * np.abs(e["residual"][:k + 1]).max())
+    # health after the change: far from the limits that stopped it
+    assert np.max(res.health["max_density_error"][k + 1:]) < 0.2

@@ -1,17 +1,19 @@
-"""Spray at ambient pressure (numerics.spray_ambient, jaxslosh.sph.forces.sparse_support): a
-particle whose kernel support is too sparse to renormalise (det M_i <= 0.05) is held at
-rho >= rho0 after each density drift, so a detached droplet carries no tension; the bulk and
-a still tank are untouched (no row of the lattice is that sparse: det M_i >= 0.11 at the
-corners of the free surface, 1 inside)."""
+"""Spray at ambient pressure (numerics.spray_ambient, jaxslosh.sph.forces.sparse_support and
+ambient_spray): a particle whose kernel support is too sparse to renormalise (det M_i <= 0.05)
+is held at rho >= rho0 after each density drift, so a detached droplet carries no tension; what
+the hold adds is given back as the droplet's support refills, so it rejoins the liquid at the
+density it left with; the bulk and a still tank are untouched (no row of the lattice is that
+sparse: det M_i >= 0.11 at the corners of the free surface, 1 inside)."""
 
 import dataclasses
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from helpers import make_scene
-from jaxslosh.sph.forces import RENORMALIZATION_MIN_DET, sparse_support
+from jaxslosh.sph.forces import RENORMALIZATION_MIN_DET, ambient_spray, sparse_support
 from jaxslosh.sph.integrate import make_system
 
 
@@ -66,3 +68,69 @@ def test_a_droplet_in_tension_is_held_at_ambient_and_the_bulk_is_untouched(form)
     assert np.all(densities[True][top] >= 1000.0)
     assert np.all(densities[False][top] < 0.96 * 1000.0)
     np.testing.assert_array_equal(densities[True][rest], densities[False][rest])
+
+
+def _detach_and_rejoin(offset_kept: bool, steps: int = 400, lift: float = 0.15):
+    """The density of one free-surface particle of the still test tank carried straight up
+    by ``lift`` (m, beyond the kernel's reach 3h = 0.0975 m) and back down to where it
+    started at constant speed, the rest held still: eq. (7) integrated step by step with the
+    spray rule (:func:`ambient_spray`), keeping its offset or (``offset_kept`` False, the
+    rule of the releases before the offset) forgetting it at each step."""
+    system = make_system(make_scene(numerics={"spray_ambient": True}))
+    pos0 = np.array(system.initial_position)
+    i = int(np.argmin(np.abs(pos0[:, 0] - 0.4) + 10.0 * (pos0[:, 1].max() - pos0[:, 1])))
+    dt = 2e-3
+    speed = lift / (steps * dt)
+    velocity = np.zeros_like(pos0)
+
+    @jax.jit
+    def drift(rho, offset, position, velocity, nbrs):
+        nbrs, _ = system.neighbors.update(system.all_positions(position), nbrs)
+        rates = system.density_rates(system.params, position, velocity, system.initial_density,
+                                     nbrs.idx)
+        drifted = rho + dt * rates.continuity[i]
+        held, offset = ambient_spray(drifted, offset, rates.spray[i],
+                                     dt * jnp.maximum(rates.refill[i], 0.0), system.params.rho0)
+        return held, offset, rates.spray[i], nbrs
+
+    nbrs = system.neighbors.allocate(system.all_positions(jnp.asarray(pos0)))
+    rho, offset = jnp.asarray(float(system.initial_density[i])), jnp.asarray(0.0)
+    position, was_spray = pos0.copy(), False
+    for k in range(2 * steps):
+        sign = 1.0 if k < steps else -1.0
+        position[i, 1] += sign * speed * dt
+        velocity[i, 1] = sign * speed
+        rho, offset, spray, nbrs = drift(rho, offset if offset_kept else 0.0 * offset,
+                                         jnp.asarray(position), jnp.asarray(velocity), nbrs)
+        was_spray |= bool(spray)
+    return float(system.initial_density[i]), float(rho), was_spray
+
+
+def test_a_particle_that_leaves_the_surface_and_falls_back_rejoins_at_its_density():
+    """Eq. (7) is d/dt sum_j m_j W_ij: a particle's continuity density is its kernel sum plus
+    a constant, so carried out of the liquid and back it returns to its density. The hold at
+    rho0 while it is spray must not change that: what it added is given back as the support
+    refills. Forgetting it (the rule before the offset) leaves the particle compressed by
+    what its support lost: by 0.53 rho0 here (measured; the Tait pressure of that is 18 B),
+    as the droplets that stopped the pitch and large-surge stress scenes were. The path's
+    integration error is O(dt): measured 11.7, 6 and 2.9 kg/m^3 with 200, 400 and 800 steps
+    each way (0.75, 0.375, 0.19 mm), so 1 % of rho0 bounds it at 400."""
+    start, end, was_spray = _detach_and_rejoin(offset_kept=True)
+    assert was_spray                      # the path takes it out of reach: it was spray
+    assert abs(end - start) < 0.01 * start
+    start, end, _ = _detach_and_rejoin(offset_kept=False)
+    assert end - start > 0.2 * start      # the old rule: compressed on its return
+
+
+def test_the_spray_rule_gives_back_only_what_it_added_and_only_to_a_refill():
+    rho0 = 1000.0
+    drifted = jnp.array([950.0, 1030.0, 1030.0, 1030.0, 980.0])
+    offset = jnp.array([0.0, 50.0, 50.0, 10.0, 5.0])
+    spray = jnp.array([True, False, True, False, True])
+    refill = jnp.array([0.0, 40.0, 0.0, 40.0, 10.0])   # the fluid neighbours' share (kg/m^3)
+    held, left = ambient_spray(drifted, offset, spray, refill, rho0)
+    # held at rho0, the 50 kg/m^3 it lifted kept; of a refill of 40, the 30 above rho0 given
+    # back; a rise from the walls alone (refill 0) kept; only the 10 kg/m^3 it still holds
+    # given back; below rho0 nothing given back and the hold's 20 added
+    np.testing.assert_allclose(np.asarray(held), [1000.0, 1000.0, 1030.0, 1020.0, 1000.0])
+    np.testing.assert_allclose(np.asarray(left), [50.0, 20.0, 50.0, 0.0, 25.0])

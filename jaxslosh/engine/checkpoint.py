@@ -29,7 +29,7 @@ import jax
 import numpy as np
 
 __all__ = ["CHECKPOINT_NAME", "Checkpoint", "save_checkpoint", "load_checkpoint",
-           "restore_tree"]
+           "restore_tree", "ZERO_IF_MISSING", "ZERO_IF_MISSING_SERIES"]
 
 CHECKPOINT_NAME = "checkpoint.h5"
 
@@ -104,13 +104,25 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
     return Checkpoint(path=path, attrs=attrs, state=state, neighbors=neighbors, series=series)
 
 
-def restore_tree(template, leaves: dict[str, np.ndarray]):
+# State leaves added after checkpoints were first written, whose value is zero where an older
+# checkpoint lacks them: the spray rule's offsets (a droplet of the older run rejoins as it
+# did then) and the energy budget's sound-speed-change term.
+ZERO_IF_MISSING = ("spray_offset", "energy.restart_work")
+# Output series likewise (by name, the last part of "group/name"): zero in the rows before.
+ZERO_IF_MISSING_SERIES = ("restart_work",)
+
+
+def restore_tree(template, leaves: dict[str, np.ndarray], zero_if_missing=()):
     """``template``'s pytree with its leaves replaced by the saved arrays of the same paths
-    (dtype and shape checked against the template)."""
+    (dtype and shape checked against the template); a leaf named in ``zero_if_missing`` that
+    the checkpoint lacks is zero."""
     flat, treedef = jax.tree_util.tree_flatten_with_path(template)
     out = []
     for p, v in flat:
         name = _leaf_name(p)
+        if name not in leaves and name in zero_if_missing:
+            out.append(jax.numpy.zeros(v.shape, v.dtype))
+            continue
         if name not in leaves:
             raise ValueError(f"checkpoint lacks {name}: written by another jaxslosh version "
                              "or another scene")

@@ -37,7 +37,13 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm.auto import tqdm
 
-from jaxslosh.engine.checkpoint import Checkpoint, restore_tree, save_checkpoint
+from jaxslosh.engine.checkpoint import (
+    ZERO_IF_MISSING,
+    ZERO_IF_MISSING_SERIES,
+    Checkpoint,
+    restore_tree,
+    save_checkpoint,
+)
 from jaxslosh.engine.health import (
     MAX_NEIGHBOR_GROWTH,
     SimulationError,
@@ -115,7 +121,8 @@ def complete_rows(sim: Simulation, rows: dict, first: dict) -> dict:
                   - start("kinetic") - start("potential"))
     balance = mechanical - at(rows, "tank_work") + at(rows, "dissipation")
     rows["energy/residual"] = (balance + at(rows, "compression") - start("compression")
-                               - at(rows, "diffusion_work") - at(rows, "spray_work"))
+                               - at(rows, "diffusion_work") - at(rows, "spray_work")
+                               - at(rows, "restart_work"))
     rows["energy/integration_error"] = balance - at(rows, "pressure_work")
     return rows
 
@@ -140,7 +147,8 @@ def case_summary(sim: Simulation, series: dict[str, np.ndarray]) -> dict:
                        energy_tank_work=float(series["energy/tank_work"][-1]),
                        energy_dissipation=float(series["energy/dissipation"][-1]),
                        energy_diffusion_work=float(series["energy/diffusion_work"][-1]),
-                       energy_spray_work=float(series["energy/spray_work"][-1]))
+                       energy_spray_work=float(series["energy/spray_work"][-1]),
+                       energy_restart_work=float(series["energy/restart_work"][-1]))
     return summary
 
 
@@ -171,6 +179,7 @@ def _copy_case(tree, dst: int, src: int):
 def advance(batch: Batch, writer, *, mesh=None, width: int = 1,
             neighbor_capacity: int | None = None, checkpoint: Path | None = None,
             checkpoint_attrs: dict | None = None, resume: Checkpoint | None = None,
+            resume_sound_speed: float | None = None,
             on_failure: str = "raise", progress: bool = True, label: str = "",
             n_real: int | None = None) -> Outcome:
     """Drive ``batch`` to the end of its scene's run (module docstring); returns the
@@ -182,7 +191,10 @@ def advance(batch: Batch, writer, *, mesh=None, width: int = 1,
     is discarded (default: all). ``neighbor_capacity`` fixes the first list's slots per
     particle (a small value exercises the recovery). ``checkpoint`` is the file written every
     run.checkpoint_interval (with ``checkpoint_attrs``); ``resume`` a checkpoint of this batch
-    to continue from. ``on_failure``: "raise" or "retire" (module docstring).
+    to continue from; ``resume_sound_speed`` the sound speed (m/s) that checkpoint was run
+    with, when the batch's scene has another (its states are carried over by
+    :meth:`~jaxslosh.engine.program.Simulation.with_sound_speed`). ``on_failure``: "raise" or
+    "retire" (module docstring).
     """
     if on_failure not in ("raise", "retire"):
         raise ValueError(f"advance: on_failure must be 'raise' or 'retire' (got {on_failure!r})")
@@ -240,11 +252,19 @@ def advance(batch: Batch, writer, *, mesh=None, width: int = 1,
     else:
         states, nbrs, active = _restore(sim, inputs, resume, init_fn, place, allocate,
                                         all_positions)
-        series = _Series(resume.series)
+        saved = dict(resume.series)
+        for key, shape in sim.series_shapes().items():   # a series an older version lacked
+            if key not in saved and key.split("/")[-1] in ZERO_IF_MISSING_SERIES:
+                saved[key] = np.zeros(saved["time"].shape + shape)
+        series = _Series(saved)
         done = int(resume.attrs["outputs_done"])
         wall_before = float(resume.attrs["wall_time_s"])
         out.reallocations = int(resume.attrs["reallocations"])
         out.resumes = int(resume.attrs.get("resumes", 0)) + 1
+        if resume_sound_speed is not None:
+            carry = jax.jit(jax.vmap(sim.with_sound_speed, in_axes=(0, 0, 0, None, None)))
+            states = place(carry(inputs, states, nbrs, resume_sound_speed,
+                                 done * sys.steps_per_output))
     first = {k: v[:, :1] for k, v in series.arrays().items()}
     base_capacity = (int(nbrs.max_occupancy) if resume is None
                      else int(resume.attrs["base_capacity"]))
@@ -281,6 +301,10 @@ def advance(batch: Batch, writer, *, mesh=None, width: int = 1,
     def fail(k: int, message: str) -> None:
         if on_failure == "raise":
             where = f"; the last good checkpoint is {last_good}" if last_good else ""
+            if last_good and "weak compressibility" in message:
+                where += (f"; to go on from it with a higher sound speed: jaxslosh run "
+                          f"--resume {Path(checkpoint).parent} --set numerics.sound_speed="
+                          f"{2.0 * scene.sound_speed:.3g}")
             raise SimulationError(message + where)
         writer.set_case_status(batch.ids[k], f"failed: {message}")
         out.failures.append((batch.ids[k], batch.labels[k], message))
@@ -380,5 +404,5 @@ def _restore(sim, inputs, ckpt: Checkpoint, init_fn, place, allocate, all_positi
     idx, reference = restore_tree((nbrs.idx, nbrs.reference_position), ckpt.neighbors)
     nbrs = place(dataclasses.replace(nbrs, idx=idx, reference_position=reference))
     template = jax.eval_shape(init_fn, inputs, nbrs)
-    states = place(restore_tree(template, ckpt.state))
+    states = place(restore_tree(template, ckpt.state, ZERO_IF_MISSING))
     return states, nbrs, np.asarray(ckpt.attrs["active"]).astype(bool)

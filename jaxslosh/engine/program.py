@@ -196,6 +196,12 @@ class Simulation:
         zero = self.elevation(relaxed, dataclasses.replace(state, position=position))
         return dataclasses.replace(relaxed, probe_zero=zero)
 
+    def with_sound_speed(self, inputs: CaseInputs, state: SPHState, nbrs, c0_before,
+                         step) -> SPHState:
+        """A case's state of a run with sound speed ``c0_before`` carried over to the case's
+        (:meth:`~jaxslosh.sph.integrate.SPHSystem.with_sound_speed`), at step ``step``."""
+        return self.bound(inputs).with_sound_speed(state, nbrs, c0_before, step)
+
     def step(self, inputs: CaseInputs, state: SPHState, nbrs):
         """One step by the engine's rule (:meth:`jaxslosh.sph.integrate.SPHSystem.step`):
         (state, nbrs, rebuilt)."""
@@ -295,7 +301,8 @@ class Simulation:
                         "energy/dissipation": tally.dissipation,
                         "energy/pressure_work": tally.pressure_work,
                         "energy/diffusion_work": tally.diffusion_work,
-                        "energy/spray_work": tally.spray_work})
+                        "energy/spray_work": tally.spray_work,
+                        "energy/restart_work": tally.restart_work})
         return out
 
     def advance_output(self, inputs: CaseInputs, state: SPHState, nbrs):

@@ -37,7 +37,9 @@ Layout (SI units; T output times, P probes, S sensors, Nf fluid and Nw wall part
     energy/<name>     (T,)     J/m, the energy budget of jaxslosh.sph.energy (SPH with
                                run.energy_budget): kinetic, potential, compression,
                                tank_work, dissipation, pressure_work, diffusion_work,
-                               spray_work, residual, integration_error
+                               spray_work, restart_work (the sound-speed change of a
+                               resume, jaxslosh.sph.integrate), residual,
+                               integration_error
     snapshots/<k>/    position (Nf, 2) m, velocity (Nf, 2) m/s, density (Nf,) kg/m^3,
                       pressure (Nf,) Pa; attrs time (s), step
     xdmf/vertices     (Nf, 1) particle indices (the Polyvertex topology of results.xdmf)
@@ -118,13 +120,20 @@ class ResultsWriter(_H5Writer):
         self.n_snapshots = 0
 
     @classmethod
-    def reopen(cls, path: Path, n_rows: int, n_snapshots: int) -> ResultsWriter:
+    def reopen(cls, path: Path, n_rows: int, n_snapshots: int,
+               missing: dict[str, tuple[int, ...]] | None = None) -> ResultsWriter:
         """Continue a results.h5 from a checkpoint: every time series is cut back to its first
         ``n_rows`` rows and snapshots from number ``n_snapshots`` on are removed (whatever was
-        written after the checkpoint is recomputed, so nothing appears twice)."""
+        written after the checkpoint is recomputed, so nothing appears twice). ``missing``:
+        series {"group/name": row shape} to add, zero in the rows so far, where the file
+        (written by an older version) lacks them."""
         self = cls.__new__(cls)
         self.path = Path(path)
         self.file = f = h5py.File(self.path, "r+")
+        for key, row in (missing or {}).items():
+            if key.split("/")[0] in f and key not in f:
+                f.create_dataset(key, data=np.zeros((n_rows,) + tuple(row)),
+                                 maxshape=(None,) + tuple(row), dtype="f8")
         self.groups = tuple(g for g in f if isinstance(f[g], h5py.Group) and "time" in f[g])
         for group in self.groups:
             for name, ds in f[group].items():

@@ -300,6 +300,13 @@ class Numerics:
                              "support is too sparse to renormalise: detached droplets, sheets "
                              "one particle thick) at ambient pressure or above, rho >= rho0, "
                              "instead of under the tension of its truncated continuity density")
+    spray_rejoin: str = _f("str", "give_back", doc="with spray_ambient, how spray falling back "
+                           "into the liquid takes its density: give_back returns what the hold "
+                           "at rho0 added as its support refills, so it rejoins at the density "
+                           "it left with (jaxslosh.sph.forces.ambient_spray); hold keeps it "
+                           "(the rule before 2026-12-20's last change: a rejoining droplet is "
+                           "compressed by the kernel sum it lost, kept to reproduce earlier "
+                           "figures)", choices=("give_back", "hold"))
     dtype: str = _f("str", "float32", doc="floating-point precision",
                     choices=("float32", "float64"))
     skin: float = _f("float", 0.35, doc="neighbour-list skin in units of dx", lo=0, hi=3,

@@ -35,7 +35,9 @@ interpolated, not integrated). Two corrections of the density change EC without 
 the density diffusion (delta-SPH, :func:`~jaxslosh.sph.forces.density_diffusion_rate`), which
 smooths the density and so (EC being convex in rho) takes compression energy out of the
 acoustic noise, and the spray rule (numerics.spray_ambient), which lifts a spray particle's
-density to rho0 and so frees the energy its tension stored (e has its minimum 0 at rho0).
+density to rho0 and so frees the energy its tension stored (e has its minimum 0 at rho0), and
+gives that lift back as the droplet's support refills, taking out the compression its
+rejoining would otherwise store (:func:`~jaxslosh.sph.forces.ambient_spray`).
 Their shares of EC's change are booked at every step (both < 0 as a rule),
 
     W_diffusion = sum_steps dt sum_i m_i [(p / rho^2)(rho_i^n) + (p / rho^2)(rho_i^{n+1})] / 2 D_i
@@ -44,14 +46,19 @@ Their shares of EC's change are booked at every step (both < 0 as a rule),
 (D_i the diffusion's density rate, rho^{n+1,-} the drifted density before the spray rule), so
 
     residual = (KE + PE + EC)(t) - (KE + PE + EC)(0) - W_tank + D(t) - W_diffusion - W_spray
+               - W_restart
 
-measures the boundary treatment's energy error plus the time integration's, and stays small
-against W_tank and KE in a healthy run. The time integration's alone is
+(W_restart: the change of EC when a run is resumed with another sound speed, the same
+pressures at a lower compression, :meth:`~jaxslosh.sph.integrate.SPHSystem.with_sound_speed`;
+0 for a run that keeps its c0) measures the boundary treatment's energy error plus the time
+integration's, and stays small against W_tank and KE in a healthy run. The time
+integration's alone is
 
     integration_error = (KE + PE)(t) - (KE + PE)(0) - W_tank - W_pressure + D(t),
 
 zero for the semi-discrete equations (the first identity above), so it isolates the leap-frog
-error; residual - integration_error = EC(t) - EC(0) + W_pressure - W_diffusion - W_spray is
+error; residual - integration_error = EC(t) - EC(0) + W_pressure - W_diffusion - W_spray
+- W_restart is
 the energy exchanged with the wall-particle model (plus the density drift's own time error).
 W_tank, W_pressure and D are integrated at every step (trapezoidal rule); the energies are
 evaluated at the output times.
@@ -72,7 +79,7 @@ __all__ = ["EnergyTally", "PowerTerms", "ENERGY_SERIES", "power_terms", "energie
 
 # The series a run with an energy budget writes under energy/ in results.h5 (J/m).
 ENERGY_SERIES = ("kinetic", "potential", "compression", "tank_work", "dissipation",
-                 "pressure_work", "diffusion_work", "spray_work", "residual",
+                 "pressure_work", "diffusion_work", "spray_work", "restart_work", "residual",
                  "integration_error")
 
 
@@ -93,7 +100,8 @@ class EnergyTally:
     trapezoidal rule). Part of the :class:`~jaxslosh.sph.integrate.SPHState` of a run that keeps
     an energy budget. ``diffusion_work`` and ``spray_work`` are the compression energy the
     density diffusion and the spray rule have added (< 0: taken out), summed step by step
-    (module docstring)."""
+    (module docstring); ``restart_work`` what a change of the sound speed on resuming has
+    (:meth:`~jaxslosh.sph.integrate.SPHSystem.with_sound_speed`; 0 otherwise)."""
 
     power: PowerTerms
     tank_work: jax.Array
@@ -101,11 +109,12 @@ class EnergyTally:
     dissipation: jax.Array
     diffusion_work: jax.Array
     spray_work: jax.Array
+    restart_work: jax.Array
 
     @staticmethod
     def start(power: PowerTerms) -> EnergyTally:
         zero = jnp.zeros_like(power.tank)
-        return EnergyTally(power, zero, zero, zero, zero, zero)
+        return EnergyTally(power, zero, zero, zero, zero, zero, zero)
 
     def advance(self, power: PowerTerms, dt, diffusion_work=0.0,
                 spray_work=0.0) -> EnergyTally:
@@ -117,7 +126,8 @@ class EnergyTally:
             self.tank_work + half * (self.power.tank + power.tank),
             self.pressure_work + half * (self.power.pressure + power.pressure),
             self.dissipation + half * (self.power.dissipation + power.dissipation),
-            self.diffusion_work + diffusion_work, self.spray_work + spray_work)
+            self.diffusion_work + diffusion_work, self.spray_work + spray_work,
+            self.restart_work)
 
 
 def _pitch_state(motion: Motion, t):

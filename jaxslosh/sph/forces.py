@@ -27,7 +27,7 @@ from jaxslosh.sph.kernels import kernel_gradient_factor
 __all__ = ["SPHParams", "PairGeometry", "pair_geometry", "pressure_from_density",
            "density_from_pressure", "sound_speed_at", "velocity_gradients", "continuity_rate",
            "density_diffusion_rate", "pair_density_difference",
-           "renormalized_density_gradient", "sparse_support", "DENSITY_DIFFUSION",
+           "renormalized_density_gradient", "sparse_support", "ambient_spray", "DENSITY_DIFFUSION",
            "HYDROSTATIC_DIFFUSION", "RENORMALIZATION_MIN_DET",
            "momentum_rate", "momentum_coefficients", "pair_sum", "row_sums",
            "tangent_sums_fused",
@@ -65,6 +65,8 @@ class SPHParams:
     breadth: the tank breadth b (m) of the latter (:mod:`jaxslosh.sph.viscosity`).
     ``balsara``, ``density_diffusion`` ("none" | "molteni" | "fourtakas" | "antuono"),
     ``spray_ambient`` (spray held at ambient pressure or above, :func:`sparse_support`),
+    ``spray_rejoin`` ("give_back" | "hold": whether the hold is given back as a droplet's
+    support refills, :func:`ambient_spray`),
     ``laminar`` (the laminar viscosity on) and ``boundary_layer`` (None, or the damped mode's
     (omega_m in rad/s, G_m in 1/m, whether the front and back walls count)) and ``kernel``
     (:data:`jaxslosh.sph.kernels.KERNELS`) are static: they
@@ -83,6 +85,7 @@ class SPHParams:
     balsara: bool = field(default=False, metadata=dict(static=True))
     density_diffusion: str = field(default="none", metadata=dict(static=True))
     spray_ambient: bool = field(default=False, metadata=dict(static=True))
+    spray_rejoin: str = field(default="give_back", metadata=dict(static=True))
     laminar: bool = field(default=False, metadata=dict(static=True))
     boundary_layer: tuple[float, float, bool] | None = field(default=None,
                                                              metadata=dict(static=True))
@@ -178,14 +181,19 @@ def velocity_gradients(pairs: PairGeometry, rho_i, m_j):
     return -div / rho_i, -curl / rho_i
 
 
-def continuity_rate(pairs: PairGeometry, m_j):
+def continuity_rate(pairs: PairGeometry, m_j, fluid_j=None):
     """Density rate of rows i (kg/m^3/s), eq. (7): drho_i/dt = sum_j m_j v_ij . grad_i W_ij.
 
     ``m_j`` (R, K) are the neighbour masses (kg per m of breadth); padded slots contribute
-    nothing whatever their mass, since their kernel gradient is zero.
+    nothing whatever their mass, since their kernel gradient is zero. Given ``fluid_j`` (R, K)
+    bool, returns (rate, the fluid neighbours' share of it) from the same reduction (the
+    spray rule's refill, :func:`ambient_spray`).
     """
-    (rate,) = row_sums(m_j * pairs.grad_factor * pairs.v_dot_r)
-    return rate
+    term = m_j * pairs.grad_factor * pairs.v_dot_r
+    if fluid_j is None:
+        (rate,) = row_sums(term)
+        return rate
+    return row_sums(term, jnp.where(fluid_j, term, 0.0))
 
 
 def pair_density_difference(pairs: PairGeometry, rho_i, rho_j, force_ij, params: SPHParams):
@@ -266,6 +274,35 @@ def sparse_support(pairs: PairGeometry, volume_j, fluid_j):
     particle at rho_i >= rho0 (p_i >= 0)."""
     _, (mxx, mxz, mzz) = _renormalization_sums(pairs, volume_j, fluid_j)
     return _determinant(mxx, mxz, mzz)[1]
+
+
+def ambient_spray(drifted, offset, spray, refill, rho0):
+    """The spray rule (numerics.spray_ambient) on the drifted densities: (density (Nf,),
+    offset (Nf,)), both kg/m^3.
+
+    A spray particle (``spray``, :func:`sparse_support`) is held at rho_i >= rho0: ambient
+    pressure, not the tension of its continuity density, which falls as its support empties.
+    What the hold adds is kept as the particle's ``offset`` o_i >= 0 and given back as its
+    support refills: while the fluid neighbours' share of eq. (7) raises the density
+    (``refill`` = dt max(sum_{j fluid} m_j v_ij . grad_i W_ij, 0), kg/m^3), up to o_i of the
+    rise above rho0 is taken off,
+
+        g_i = min(o_i, refill_i, max(rho_i^drifted - rho0, 0)),   rho_i = rho_i^drifted - g_i,
+        o_i <- o_i - g_i + (held_i - rho_i),   held_i = max(rho_i, rho0) if spray else rho_i.
+
+    Why: eq. (7) is d/dt sum_j m_j W_ij, so a particle's continuity density is its kernel sum
+    plus a constant of its history. The hold alone raised that constant by what the support
+    lost when the particle detached; a droplet falling back into the liquid then gained all
+    of it again as compression (measured, configs/stress/pitch.toml at 8 deg: a droplet that
+    left the free surface rejoined at 1.39 rho0, 760 kPa, and was fired off at 8-17 m/s; the
+    large-surge scene stopped on a rejoined droplet at 21 % density error). With the offset
+    the droplet merges at the density it left with. Wall pairs are not given back: a droplet
+    striking a wall is compressed by it and bounces as before, so it does not enter the wall.
+    """
+    give_back = jnp.minimum(offset, jnp.minimum(refill, jnp.maximum(drifted - rho0, 0.0)))
+    density = drifted - give_back
+    held = jnp.where(spray, jnp.maximum(density, rho0), density)
+    return held, offset - give_back + (held - density)
 
 
 def density_diffusion_rate(pairs: PairGeometry, difference, volume_j, fluid_j,

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -50,10 +51,16 @@ from jaxslosh.motion import Motion, body_force, make_motion
 from jaxslosh.scene import Scene
 from jaxslosh.sph import particles
 from jaxslosh.sph.boundaries import sensor_pressure
-from jaxslosh.sph.energy import EnergyTally, density_correction_work, power_terms
+from jaxslosh.sph.energy import (
+    EnergyTally,
+    compression_energy,
+    density_correction_work,
+    power_terms,
+)
 from jaxslosh.sph.forces import (
     HYDROSTATIC_DIFFUSION,
     SPHParams,
+    ambient_spray,
     balsara_switch,
     continuity_rate,
     density_diffusion_rate,
@@ -76,8 +83,8 @@ from jaxslosh.sph.viscosity import (
     laminar_coefficients,
 )
 
-__all__ = ["SPHState", "SPHSystem", "make_system", "time_step_limit", "default_time_step",
-           "STABLE_CFL"]
+__all__ = ["SPHState", "SPHSystem", "DensityRates", "make_system", "time_step_limit",
+           "default_time_step", "STABLE_CFL"]
 
 @jax.tree_util.register_dataclass
 @dataclass(frozen=True)
@@ -94,6 +101,20 @@ class SPHState:
     energy: EnergyTally | None = None   # the energy budget's integrals (None: not kept)
     spray: jax.Array | None = None      # (Nf,) bool, the spray of the last density drift
                                         # (numerics.spray_ambient; None without it)
+    spray_offset: jax.Array | None = None   # (Nf,) kg/m^3, what the spray rule's hold has
+                                            # added and not yet given back (ambient_spray)
+
+
+class DensityRates(NamedTuple):
+    """The density rates of one instant (kg/m^3/s; (Nf,) each, or None where the scene has
+    no such term): ``continuity`` eq. (7), ``diffusion`` the delta-SPH term, ``spray``
+    (bool) the rows too sparse to renormalise (numerics.spray_ambient) and ``refill`` the
+    fluid neighbours' share of eq. (7) (the spray rule's, :func:`ambient_spray`)."""
+
+    continuity: jax.Array
+    diffusion: jax.Array | None = None
+    spray: jax.Array | None = None
+    refill: jax.Array | None = None
 
 
 @dataclass(frozen=True)
@@ -190,28 +211,31 @@ class SPHSystem:
         params.spray_ambient, the particles whose support is too sparse to renormalise
         (:func:`~jaxslosh.sph.forces.sparse_support`; from the same row sums as the antuono
         gradient when that form is on); None without it."""
-        continuity, diffusion, spray = self.density_rates(params, position, velocity, density,
-                                                          idx, pairs, step, motion)
-        return (continuity if diffusion is None else continuity + diffusion), spray
+        rates = self.density_rates(params, position, velocity, density, idx, pairs, step, motion)
+        total = rates.continuity if rates.diffusion is None else rates.continuity + rates.diffusion
+        return total, rates.spray
 
     def density_rates(self, params: SPHParams, position, velocity, density, idx, pairs=None,
                       step=None, motion: Motion | None = None):
-        """(continuity rate of eq. (7) (Nf,), density-diffusion rate (Nf,) or None without
-        it, spray (Nf,) bool or None) in kg/m^3/s: the two parts of
-        :meth:`density_rate_and_spray`'s rate, which the energy budget books apart (the
-        diffusion's change of the compression energy, :mod:`jaxslosh.sph.energy`)."""
+        """:class:`DensityRates` (kg/m^3/s): the continuity rate of eq. (7) and the
+        density-diffusion rate, the two parts of :meth:`density_rate_and_spray`'s rate, which
+        the energy budget books apart (the diffusion's change of the compression energy,
+        :mod:`jaxslosh.sph.energy`), the spray and the fluid neighbours' share of eq. (7)
+        (the spray rule's refill, :func:`~jaxslosh.sph.forces.ambient_spray`)."""
         j, mask, geometry, thermo = (self.fluid_pairs(params, position, velocity, idx, density)
                                      if pairs is None else pairs)
-        rate = continuity_rate(geometry, self._continuity_masses(density, j))
+        masses = self._continuity_masses(density, j)
         if not params.needs_neighbour_density:
-            return rate, None, None
+            return DensityRates(continuity_rate(geometry, masses))
         nf, nw = self.n_fluid, self.n_wall
         fluid_j = mask & (j < nf)
+        rate, refill = (continuity_rate(geometry, masses, fluid_j) if params.spray_ambient
+                        else (continuity_rate(geometry, masses), None))
         # (rho, m) of the neighbours, wall slots masked out: gathered with the kinematics
         rho_j = thermo[..., 0]
         volume_j = thermo[..., 1] / rho_j
         if params.density_diffusion == "none":
-            return rate, None, sparse_support(geometry, volume_j, fluid_j)
+            return DensityRates(rate, None, sparse_support(geometry, volume_j, fluid_j), refill)
         force = None
         if params.density_diffusion in HYDROSTATIC_DIFFUSION:
             # The body force at each pair's midpoint (uniform without pitch: one per row).
@@ -235,7 +259,7 @@ class SPHSystem:
             sparse = sparse_support(geometry, volume_j, fluid_j)
         diffusion = density_diffusion_rate(geometry, difference, volume_j, fluid_j, params,
                                            gradient, gradient_j)
-        return rate, diffusion, (sparse if params.spray_ambient else None)
+        return DensityRates(rate, diffusion, sparse if params.spray_ambient else None, refill)
 
     def acceleration(self, params: SPHParams, position, velocity, density, step, idx,
                      motion: Motion | None = None, pairs=None, parts: bool = False):
@@ -357,9 +381,50 @@ class SPHSystem:
             acc, parts = acc
             energy = EnergyTally.start(self._power(motion, step0, self.initial_position,
                                                    velocity, parts))
+        offset = None if spray is None else jnp.zeros_like(self.initial_density)
         state = SPHState(self.initial_position, velocity, self.initial_density,
-                         acc, drho, step0, energy, spray)
+                         acc, drho, step0, energy, spray, offset)
         return state, nbrs
+
+    def with_sound_speed(self, state: SPHState, nbrs, c0_before, step,
+                         params: SPHParams | None = None,
+                         motion: Motion | None = None) -> SPHState:
+        """``state``, a state of this scene run with the sound speed ``c0_before`` (m/s),
+        carried over to ``params.c0`` (a run resumed with a higher sound speed after it
+        stopped on weak compressibility, :func:`jaxslosh.resume`): positions, velocities and
+        every pressure kept, the densities remapped through eq. (16),
+
+            rho' = rho0 (1 + p / B')^(1/gamma),   p = B ((rho / rho0)^gamma - 1),
+
+        B = rho0 c0^2 / gamma, the spray offsets (kg/m^3, :func:`ambient_spray`) scaled by
+        B / B' (a small compression drho = dp / c^2), the step count set to ``step`` (the same
+        time with this system's dt) and the rates of the step recomputed at the new sound
+        speed (the artificial viscosity's c_ij and the density diffusion's c0 change). With
+        the energy budget the compression energy the remap changes (the same pressures at a
+        lower compression hold less, EC ~ p^2 / (2 rho^2 c^2) per unit mass) is booked as
+        ``restart_work``, so the budget still closes."""
+        params = self.params if params is None else params
+        before = dataclasses.replace(params, c0=jnp.asarray(c0_before, self.dtype))
+        density = density_from_pressure(pressure_from_density(state.density, before), params)
+        offset = (None if state.spray_offset is None
+                  else state.spray_offset * (before.tait_b / params.tait_b))
+        step = jnp.asarray(step, state.step.dtype)
+        drho = self.density_rate(params, state.position, state.velocity, density, nbrs.idx,
+                                 step=step, motion=motion)
+        acc = self.acceleration(params, state.position, state.velocity, density, step,
+                                nbrs.idx, motion, parts=self.energy_budget)
+        energy = None
+        if self.energy_budget:
+            acc, parts = acc
+            change = (compression_energy(density, self.fluid_mass, params)
+                      - compression_energy(state.density, self.fluid_mass, before))
+            energy = dataclasses.replace(
+                state.energy, power=self._power(motion, step, state.position, state.velocity,
+                                                parts),
+                restart_work=state.energy.restart_work + change)
+        return dataclasses.replace(state, density=density, acceleration=acc,
+                                   density_rate=drho, step=step, energy=energy,
+                                   spray_offset=offset)
 
     def drift(self, state: SPHState):
         """First half of a step: (v^{n+1/2}, r^{n+1}) by the kick and the drift."""
@@ -372,23 +437,28 @@ class SPHSystem:
         """Second half of a step, given the neighbour list of the drifted positions: the
         density drift (eq. 7), the forces at t^{n+1} (eqs. 8-9, 14-17) and the last kick.
         With params.spray_ambient a spray particle's drifted density is held at rho0 or above
-        (:func:`~jaxslosh.sph.forces.sparse_support`): detached liquid at ambient pressure."""
+        (:func:`~jaxslosh.sph.forces.sparse_support`): detached liquid at ambient pressure,
+        and what the hold added is given back as the particle's support refills
+        (:func:`~jaxslosh.sph.forces.ambient_spray`)."""
         dt = jnp.asarray(self.dt, self.dtype)
         step = state.step + 1
         pairs = self.fluid_pairs(params, position, v_half, nbrs.idx, state.density)  # (7), (8)
-        continuity, diffusion, spray = self.density_rates(params, position, v_half,
-                                                          state.density, nbrs.idx, pairs, step,
-                                                          motion)
+        continuity, diffusion, spray, refill = self.density_rates(
+            params, position, v_half, state.density, nbrs.idx, pairs, step, motion)
         drho = continuity if diffusion is None else continuity + diffusion
         drifted = state.density + dt * drho                              # drift (density)
-        density = drifted
+        density, offset = drifted, None
         if spray is not None:
-            density = jnp.where(spray, jnp.maximum(drifted, params.rho0), drifted)
+            # numerics.spray_rejoin = "hold": nothing refills, nothing is given back
+            refill = (dt * jnp.maximum(refill, 0.0) if params.spray_rejoin == "give_back"
+                      else jnp.zeros_like(refill))
+            density, offset = ambient_spray(drifted, state.spray_offset, spray, refill,
+                                            params.rho0)
         acc = self.acceleration(params, position, v_half, density, step, nbrs.idx, motion,
                                 pairs, parts=self.energy_budget)
         if not self.energy_budget:
             return SPHState(position, v_half + 0.5 * dt * acc, density, acc, drho, step,  # kick
-                            spray=spray)
+                            spray=spray, spray_offset=offset)
         acc, parts = acc
         velocity = v_half + 0.5 * dt * acc                               # kick
         diffusion_work, spray_work = density_correction_work(
@@ -396,7 +466,7 @@ class SPHSystem:
             diffusion, dt, params)
         energy = state.energy.advance(self._power(motion, step, position, velocity, parts), dt,
                                       diffusion_work, spray_work)
-        return SPHState(position, velocity, density, acc, drho, step, energy, spray)
+        return SPHState(position, velocity, density, acc, drho, step, energy, spray, offset)
 
     def settle(self, state: SPHState, nbrs, steps: int, rate: float):
         """The initial state relaxed to the scheme's own equilibrium: ``steps`` (static) steps
@@ -451,6 +521,7 @@ def make_params(scene: Scene, dtype) -> SPHParams:
                      balsara=scene.numerics.balsara,
                      density_diffusion=scene.numerics.density_diffusion,
                      spray_ambient=scene.numerics.spray_ambient,
+                     spray_rejoin=scene.numerics.spray_rejoin,
                      laminar=scene.numerics.laminar_viscosity,
                      kernel=scene.numerics.kernel,
                      boundary_layer=None if damping is None else (

@@ -8,11 +8,12 @@ it had not stopped.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
 
-from jaxslosh.engine.checkpoint import CHECKPOINT_NAME, load_checkpoint
+from jaxslosh.engine.checkpoint import CHECKPOINT_NAME, ZERO_IF_MISSING_SERIES, load_checkpoint
 from jaxslosh.engine.health import SimulationError
 from jaxslosh.engine.host import Batch, advance, case_summary
 from jaxslosh.engine.program import (
@@ -25,7 +26,8 @@ from jaxslosh.output.results import ResultsWriter, load_if_complete, load_result
 from jaxslosh.runtime import with_float64
 from jaxslosh.scene import Scene, scene_to_toml
 
-__all__ = ["SimulationError", "Simulation", "run", "resume", "make_simulation", "run_attrs"]
+__all__ = ["SimulationError", "Simulation", "run", "resume", "make_simulation", "run_attrs",
+           "RESUME_KEYS"]
 
 
 def run_attrs(sim: Simulation) -> dict:
@@ -75,8 +77,14 @@ def run(scene: Scene, out: str | Path | None = None, progress: bool = True,
     return _run_sph(make_simulation(scene), out, progress, plot, neighbor_capacity, extra)
 
 
+# The scene keys a run may change when it is resumed (:func:`resume`): the sound speed, the
+# remedy a stop on weak compressibility names.
+RESUME_KEYS = ("numerics.sound_speed", "numerics.mach")
+
+
 @with_float64
-def resume(out: str | Path, progress: bool = True, plot: bool = True):
+def resume(out: str | Path, progress: bool = True, plot: bool = True,
+           overrides: dict | list[str] | None = None):
     """Continue the SPH run or the sweep in ``out`` from its last checkpoint(s) (``jaxslosh
     run --resume``, ``jaxslosh sweep --resume``).
 
@@ -86,11 +94,31 @@ def resume(out: str | Path, progress: bool = True, plot: bool = True):
     neighbour-list rebuilds, the same probe series to the last bit. A sweep: see
     :func:`jaxslosh.studies.sweep.sweep` (``resume``). A completed run is returned as it
     is. Raises FileNotFoundError without a checkpoint.
+
+    ``overrides`` (a run only; ``{"numerics.sound_speed": 40.0}`` or ``["numerics.mach=0.05"]``,
+    as ``jaxslosh run --resume DIR --set ...``) change the sound speed from the checkpoint on,
+    the remedy for a run stopped on weak compressibility: the state is carried over at the
+    same pressures (:meth:`~jaxslosh.sph.integrate.SPHSystem.with_sound_speed`), the time step
+    follows the new c0, results.h5 keeps the rows before the checkpoint and its attributes
+    ``config_toml`` and ``sound_speed`` take the new scene, ``sound_speed_changes`` lists
+    (t, c0 before, c0 after) of each change. Only :data:`RESUME_KEYS` can change.
     """
-    from jaxslosh.scene import scene_from_toml
+    from jaxslosh.scene import parse_override, scene_from_toml
 
     out = Path(out)
+    if isinstance(overrides, list | tuple):
+        overrides = dict(parse_override(o) for o in overrides)
+    overrides = dict(overrides or {})
+    bad = sorted(set(overrides) - set(RESUME_KEYS))
+    if bad:
+        raise ValueError(f"resume: {', '.join(bad)} cannot change when a run is resumed (its "
+                         f"checkpoint holds the scene's state); allowed: "
+                         f"{', '.join(RESUME_KEYS)}")
     if _is_sweep(out):
+        if overrides:
+            raise ValueError(f"resume: {out} is a sweep, which resumes with its own scene; a "
+                             "new sound speed applies to a single run (rerun the sweep with "
+                             "--set numerics.sound_speed=...)")
         from jaxslosh.studies.sweep import resume_sweep
 
         return resume_sweep(out, progress=progress, plot=plot)
@@ -102,7 +130,31 @@ def resume(out: str | Path, progress: bool = True, plot: bool = True):
         print(f"{out}: the run already completed; nothing to resume")
         return done
     extra = {k: ckpt.attrs[k] for k in ("model_requested", "model_reason") if k in ckpt.attrs}
-    return _run_sph(make_simulation(scene), out, progress, plot, None, extra, ckpt)
+    changes = [tuple(row) for row in np.asarray(ckpt.attrs.get("sound_speed_changes",
+                                                               np.zeros((0, 3))))]
+    before = None
+    stored = scene
+    if overrides:
+        new = scene.replace(**overrides)
+        if new.sound_speed != scene.sound_speed:
+            if scene.numerics.settle > 0:
+                raise ValueError(f"resume: {out} settles its particles (numerics.settle = "
+                                 f"{scene.numerics.settle:g} s), which a resume repeats: with "
+                                 "another sound speed it would settle them differently; run "
+                                 "the scene again with the new sound speed instead")
+            before = scene.sound_speed
+            changes.append((ckpt.time, before, new.sound_speed))
+            if progress:
+                print(f"{scene.name}: the sound speed changes from {before:.4g} to "
+                      f"{new.sound_speed:.4g} m/s at t = {ckpt.time:.4g} s")
+        scene = new
+    origin = None
+    if changes:
+        extra["sound_speed_changes"] = np.asarray(changes, float)
+        # the particles (their masses: eq. 16's hydrostatic densities) of the run's start
+        origin = stored.replace(**{"numerics.sound_speed": float(changes[0][1])})
+    return _run_sph(make_simulation(scene), out, progress, plot, None, extra, ckpt, before,
+                    origin)
 
 
 def _is_sweep(out: Path) -> bool:
@@ -116,21 +168,31 @@ def _is_sweep(out: Path) -> bool:
 
 
 def _run_sph(sim: Simulation, out: Path, progress: bool, plot: bool, neighbor_capacity,
-             extra: dict, ckpt=None):
+             extra: dict, ckpt=None, resume_sound_speed: float | None = None,
+             origin: Scene | None = None):
+    """The engine on one case. A resume: ``resume_sound_speed`` the checkpoint's c0 where the
+    scene's differs, ``origin`` the scene the run started with where its c0 was changed (the
+    particles keep their masses, the hydrostatic densities of that c0)."""
     scene = sim.scene
     attrs = {**run_attrs(sim), **extra}
-    batch = Batch(simulation=sim, inputs=stack_inputs([case_inputs(scene, sim.system)]),
-                  ids=(0,), labels=(scene.name,))
+    inputs = case_inputs(scene, sim.system)
+    if origin is not None:
+        inputs = dataclasses.replace(case_inputs(origin, sim.system), params=inputs.params)
+    batch = Batch(simulation=sim, inputs=stack_inputs([inputs]), ids=(0,),
+                  labels=(scene.name,))
     if ckpt is None:
         writer = ResultsWriter(out / "results.h5", attrs, scene.probes.x,
                                np.asarray(scene.sensors.positions).reshape(-1, 2),
                                sim.system.wall_position, series=sim.series_shapes())
     else:
         writer = _reopen(sim, out, ckpt, attrs, progress)
+        if resume_sound_speed is not None:
+            writer.set_attrs(**attrs)   # the new scene (its sound speed and time step)
     try:
         outcome = advance(batch, writer, neighbor_capacity=neighbor_capacity,
                           checkpoint=out / CHECKPOINT_NAME, checkpoint_attrs=attrs,
-                          resume=ckpt, on_failure="raise", progress=progress)
+                          resume=ckpt, resume_sound_speed=resume_sound_speed,
+                          on_failure="raise", progress=progress)
         writer.set_attrs(wall_time_s=outcome.wall_time_s, steps=outcome.steps,
                          neighbor_capacity=outcome.neighbor_capacity,
                          neighbor_reallocations=outcome.reallocations,
@@ -155,7 +217,9 @@ def _reopen(sim: Simulation, out: Path, ckpt, attrs: dict, progress: bool) -> Re
     n_rows, n_snapshots = int(ckpt.attrs["n_rows"]), int(ckpt.attrs["n_snapshots"])
     results = out / "results.h5"
     try:
-        writer = ResultsWriter.reopen(results, n_rows, n_snapshots)
+        shapes = sim.series_shapes()
+        writer = ResultsWriter.reopen(results, n_rows, n_snapshots, missing={
+            k: v for k, v in shapes.items() if k.split("/")[-1] in ZERO_IF_MISSING_SERIES})
     except (OSError, KeyError) as exc:
         if progress:
             print(f"{results} could not be continued ({exc}); rebuilding its series from the "
