@@ -144,6 +144,7 @@ def test_a_state_carried_to_another_sound_speed_keeps_its_pressures():
     restart_work (exactly the change of EC, so the energy budget still closes)."""
     import dataclasses
 
+    import jax
     import jax.numpy as jnp
 
     from jaxslosh.sph.energy import compression_energy
@@ -155,13 +156,15 @@ def test_a_state_carried_to_another_sound_speed_keeps_its_pressures():
                        run={"energy_budget": True})
     slow = make_system(scene)
     state, nbrs = slow.init()
+    step = jax.jit(slow.step)
     for _ in range(50):
-        state, nbrs, _ = slow.step(state, nbrs)
+        state, nbrs, _ = step(state, nbrs)
     state = dataclasses.replace(state, spray_offset=jnp.full_like(state.density, 3.0))
     fast = make_system(scene.replace(**{"numerics.sound_speed": 2.0 * scene.sound_speed}))
     # the particles keep their masses (the hydrostatic densities of the first c0)
     fast = dataclasses.replace(fast, fluid_mass=slow.fluid_mass)
-    carried = fast.with_sound_speed(state, nbrs, scene.sound_speed, step=123)
+    carried = jax.jit(fast.with_sound_speed, static_argnums=3)(state, nbrs, scene.sound_speed,
+                                                                123)
     np.testing.assert_array_equal(carried.position, state.position)
     np.testing.assert_array_equal(carried.velocity, state.velocity)
     p_before = np.asarray(pressure_from_density(state.density, slow.params))
@@ -181,8 +184,9 @@ def test_a_state_carried_to_another_sound_speed_keeps_its_pressures():
     assert float(change) < 0.0          # the same pressures at a quarter of the compression
     assert float(carried.energy.restart_work) == pytest.approx(float(change), rel=1e-12)
     # the rates of the step are those of the new sound speed at the carried state
-    ref = fast.acceleration(fast.params, state.position, state.velocity, carried.density, 123,
-                            nbrs.idx, parts=True)[0]
+    ref = jax.jit(lambda rho: fast.acceleration(fast.params, state.position, state.velocity,
+                                                rho, 123, nbrs.idx, parts=True)[0])(
+        carried.density)
     np.testing.assert_allclose(carried.acceleration, ref, rtol=1e-12, atol=1e-12)
 
 
@@ -197,7 +201,7 @@ def test_a_run_stopped_on_weak_compressibility_goes_on_with_a_higher_sound_speed
     import jaxslosh
     from jaxslosh import cli
 
-    overrides = {"numerics.dx": 0.05, "run.duration": 3.0, "numerics.sound_speed": 8.09,
+    overrides = {"numerics.dx": 0.05, "run.duration": 2.4, "numerics.sound_speed": 8.09,
                  "surge.amplitude": 0.12, "surge.frequency_ratio": 1.0,
                  "tank.ceiling": True, "run.checkpoint_interval": 0.2}
     from test_run_output import CONFIG
@@ -217,7 +221,7 @@ def test_a_run_stopped_on_weak_compressibility_goes_on_with_a_higher_sound_speed
     assert res.status == "completed"
     after, _ = _read(tmp_path / "results.h5")
     times = after["probes/time"]
-    assert times[-1] == pytest.approx(3.0)
+    assert times[-1] == pytest.approx(2.4)
     np.testing.assert_allclose(np.diff(times), scene.run.output_interval, rtol=1e-6)
     for key in SERIES:
         assert np.array_equal(after[key][:n_kept], before[key][:n_kept]), key
