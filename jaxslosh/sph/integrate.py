@@ -229,7 +229,9 @@ class SPHSystem:
             return DensityRates(continuity_rate(geometry, masses))
         nf, nw = self.n_fluid, self.n_wall
         fluid_j = mask & (j < nf)
-        rate, refill = (continuity_rate(geometry, masses, fluid_j) if params.spray_ambient
+        # the fluid share only where the spray rule gives its hold back (static)
+        rate, refill = (continuity_rate(geometry, masses, fluid_j)
+                        if params.spray_ambient and params.spray_rejoin == "give_back"
                         else (continuity_rate(geometry, masses), None))
         # (rho, m) of the neighbours, wall slots masked out: gathered with the kinematics
         rho_j = thermo[..., 0]
@@ -449,9 +451,9 @@ class SPHSystem:
         drifted = state.density + dt * drho                              # drift (density)
         density, offset = drifted, None
         if spray is not None:
-            # numerics.spray_rejoin = "hold": nothing refills, nothing is given back
-            refill = (dt * jnp.maximum(refill, 0.0) if params.spray_rejoin == "give_back"
-                      else jnp.zeros_like(refill))
+            # numerics.spray_rejoin = "hold": no refill computed, nothing is given back
+            refill = (jnp.zeros_like(drifted) if refill is None
+                      else dt * jnp.maximum(refill, 0.0))
             density, offset = ambient_spray(drifted, state.spray_offset, spray, refill,
                                             params.rho0)
         acc = self.acceleration(params, position, v_half, density, step, nbrs.idx, motion,
