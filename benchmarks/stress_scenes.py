@@ -9,9 +9,10 @@ its own benchmark (benchmarks/ceiling_case.py) and is left out unless named.
     python benchmarks/stress_scenes.py [--only shallow_bore low_fill ...] [--sweeps]
         [--set KEY=VALUE ...] [--out runs/stress] [--json docs/stress_scenes.json]
 
-Measured 2026-12-20 (docs/reliability.md, docs/stress_scenes.json): resonance, low_fill,
-high_fill and shallow_bore complete; large_surge (ceiling impacts, density error) and pitch
-(one particle at 0.68 c0) stop at 2.6-2.8 s with their messages.
+Each row also gives the walls' elastic contacts (numerics.wall_contact) and the sound-speed
+changes (t, c0 before, c0 after) of a run that went on with a higher c0 after a stop on weak
+compressibility (run.sound_speed_raises). Measured figures: docs/reliability.md,
+docs/stress_scenes.json.
 """
 
 from __future__ import annotations
@@ -57,7 +58,11 @@ def stress_run(name: str, out: Path, overrides: dict, sweeps: bool = False) -> d
                 speed_scale=float(scene.speed_scale), dx=scene.numerics.dx,
                 duration=scene.run.duration, max_density_error=largest("max_density_error"),
                 max_mach=largest("max_mach"), particles_outside=int(largest("particles_outside")),
-                particles_lost=int(largest("particles_lost")), wall_s=round(wall, 1))
+                particles_lost=int(largest("particles_lost")),
+                wall_contacts=int(largest("wall_contacts")) if "wall_contacts" in health else 0,
+                sound_speed_changes=np.asarray(res.attrs.get("sound_speed_changes",
+                                                             np.zeros((0, 3)))).tolist(),
+                wall_s=round(wall, 1))
 
 
 def main(argv=None) -> None:

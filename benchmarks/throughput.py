@@ -20,6 +20,7 @@ checked against jaxslosh's at the timed state (``rate_check``: largest relative 
     python benchmarks/throughput.py --json docs/throughput.json
     python benchmarks/throughput.py --neighbors cells jax-md     # both list builders
     python benchmarks/throughput.py --density-diffusion none antuono --no-numba   # its cost
+    python benchmarks/throughput.py --wall-contact reflect none --no-numba   # the contact's
 
 Numba runs with OMP_WAIT_POLICY=PASSIVE unless set: with OpenMP's default spinning threads a
 second busy process on a 2-core machine slowed numba's step 20-fold (measured).
@@ -95,8 +96,10 @@ def _with_builder(sim, builder: str | None):
 
 
 def measure(dx: float, warmup: float, duration: float, dtype: str, numba: bool,
-            builder: str | None = None, diffusion: str = "none") -> list[dict]:
+            builder: str | None = None, diffusion: str = "none",
+            wall_contact: str = "reflect") -> list[dict]:
     scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": dx, "numerics.dtype": dtype,
+                                         "numerics.wall_contact": wall_contact,
                                          "numerics.density_diffusion": diffusion,
                                          # the spray rule with the diffusion (its row sums
                                          # are the antuono gradient's); without, the
@@ -130,7 +133,8 @@ def measure(dx: float, warmup: float, duration: float, dtype: str, numba: bool,
     pairs = int(jnp.sum(valid & (jnp.sum(dr * dr, -1) < (3 * scene.smoothing_length) ** 2)))
     n = system.n_fluid + system.n_wall
     steps_10 = 10.0 / system.dt
-    common = dict(neighbors=system.neighbors.builder, density_diffusion=diffusion, dx=dx,
+    common = dict(neighbors=system.neighbors.builder, density_diffusion=diffusion,
+                  wall_contact=wall_contact, dx=dx,
                   dtype=dtype, particles=n,
                   fluid=system.n_fluid, wall=system.n_wall, steps=steps,
                   device=f"{jax.devices()[0].platform}: {_machine()}")
@@ -177,12 +181,17 @@ def main() -> None:
                    help="the step's density diffusion (default none, the step the numba "
                         "reference does, which runs with the first builder and none only; the "
                         "scene default is antuono)")
+    p.add_argument("--wall-contact", nargs="+", default=["reflect"], choices=["reflect", "none"],
+                   help="numerics.wall_contact of the step (default reflect, the scene "
+                        "default; numba runs with the first)")
     p.add_argument("--json", help="also write all rows to this JSON file")
     args = p.parse_args()
     report((r for dx in args.dx for form in args.density_diffusion
+            for c, contact in enumerate(args.wall_contact)
             for k, builder in enumerate(args.neighbors)
             for r in measure(dx, args.warmup, args.duration, args.dtype,
-                             not args.no_numba and k == 0 and form == "none", builder, form)),
+                             not args.no_numba and k == 0 and c == 0 and form == "none",
+                             builder, form, contact)),
            args.json)
 
 

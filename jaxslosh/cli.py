@@ -476,7 +476,8 @@ def _run(args) -> int:
               + (f" (liquid; spray: up to {spray} particles)" if spray else "")
               + f", max |v| / c0 {a['max_mach']:.3f}, particles lost "
               f"{a['max_particles_lost']} (at most at once), outside the wall lines "
-              f"{a['max_particles_outside']}")
+              f"{a['max_particles_outside']}"
+              + (f", wall contacts {a['wall_contacts']}" if a.get("wall_contacts") else ""))
         for (x, z), p, t in zip(res.sensor_position, a.get("peak_pressure", []),
                                 a.get("peak_pressure_time", []), strict=False):
             print(f"  sensor [{x:g}, {z:g}] m: peak {p:.1f} Pa at t = {t:.4f} s (every step)")
@@ -485,7 +486,8 @@ def _run(args) -> int:
                 f", {label} {a[key]:.4g} J/m" for key, label in (
                     ("energy_diffusion_work", "density diffusion"),
                     ("energy_spray_work", "spray rule"),
-                    ("energy_restart_work", "sound-speed change")) if a.get(key, 0.0) != 0.0)
+                    ("energy_restart_work", "sound-speed change"),
+                    ("energy_contact_work", "wall contacts")) if a.get(key, 0.0) != 0.0)
             print(f"  energy: tank work {a['energy_tank_work']:.4g} J/m, dissipated "
                   f"{a['energy_dissipation']:.4g} J/m{corrections}, budget residual at most "
                   f"{a['energy_max_abs_residual']:.3g} J/m")

@@ -95,7 +95,8 @@ def test_calibration_blow_up_stops_with_the_run_message(tmp_path):
     # The blow-up scene of test_run_output (resonant 0.25 m surge, c0 = 8 m/s), to 1.6 s.
     overrides = {"numerics.dx": 0.05, "run.duration": 1.6, "numerics.sound_speed": 8.09,
                  "surge.amplitude": 0.25, "surge.frequency_ratio": 1.0, "numerics.cfl": 0.5,
-                 "tank.ceiling": True, "numerics.dtype": "float64"}
+                 "tank.ceiling": True, "numerics.dtype": "float64",
+                 "run.sound_speed_raises": 0}
     scene = jaxslosh.load_scene(CONFIG, overrides)
     with pytest.raises(jaxslosh.SimulationError) as run_error:
         jaxslosh.run(scene, out=tmp_path / "run", progress=False, plot=False)

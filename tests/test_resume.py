@@ -197,7 +197,8 @@ def test_a_run_stopped_on_weak_compressibility_goes_on_with_a_higher_sound_speed
     resume with c0 doubled, and that resume runs from the last good checkpoint to the end:
     the rows before the checkpoint kept bit for bit, one row per output time, the new sound
     speed and time step in the attributes, the change listed, and the energy budget closing
-    across the change as well as before it."""
+    across the change as well as before it. With run.sound_speed_raises (the default, 2) the
+    same run does this by itself, in one call."""
     import jaxslosh
     from jaxslosh import cli
 
@@ -207,8 +208,12 @@ def test_a_run_stopped_on_weak_compressibility_goes_on_with_a_higher_sound_speed
     from test_run_output import CONFIG
 
     scene = jaxslosh.load_scene(CONFIG, overrides)
+    automatic = jaxslosh.run(scene, out=tmp_path / "auto", progress=False, plot=False)
+    tmp_path = tmp_path / "manual"
     with pytest.raises(jaxslosh.SimulationError, match="weak compressibility") as e:
-        jaxslosh.run(scene, out=tmp_path, progress=False, plot=False)
+        jaxslosh.run(scene.replace(**{"run.sound_speed_raises": 0}), out=tmp_path,
+                     progress=False, plot=False)
+    assert e.value.cause == "density_error"
     message = str(e.value)
     assert f"jaxslosh run --resume {tmp_path} --set numerics.sound_speed=16.2" in message
     ckpt = load_checkpoint(tmp_path)
@@ -246,3 +251,13 @@ def test_a_run_stopped_on_weak_compressibility_goes_on_with_a_higher_sound_speed
                                                      2.0 * np.abs(e["residual"][:k + 1]).max())
     # health after the change: far from the limits that stopped it
     assert np.max(res.health["max_density_error"][k + 1:]) < 0.2
+    # the automatic raise: the same change at the same checkpoint and the same run after it,
+    # to float32 round-off grown through this violent flow (two runs of one scene in one
+    # process differ by 1 ulp now and then: XLA's CPU reductions share their work over the
+    # cores as they come free; measured up to 3e-5 m at the probe by the end)
+    assert automatic.status == "completed"
+    np.testing.assert_array_equal(np.asarray(automatic.attrs["sound_speed_changes"]), changes)
+    assert float(automatic.attrs["dt"]) == float(res.attrs["dt"])
+    np.testing.assert_allclose(automatic.elevation, res.elevation, atol=1e-3)
+    np.testing.assert_allclose(automatic.attrs["energy_tank_work"], res.attrs["energy_tank_work"],
+                               rtol=1e-2)

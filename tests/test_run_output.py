@@ -118,7 +118,7 @@ def test_blow_up_stops_with_step_time_and_cause_and_keeps_the_data(tmp_path):
     # speed and the weak-compressibility assumption breaks within about a second.
     overrides = {"numerics.dx": 0.05, "run.duration": 6.0, "numerics.sound_speed": 8.09,
                  "surge.amplitude": 0.25, "surge.frequency_ratio": 1.0, "numerics.cfl": 0.5,
-                 "tank.ceiling": True}
+                 "tank.ceiling": True, "run.sound_speed_raises": 0}
     scene = jaxslosh.load_scene(CONFIG, overrides)
     # It stops at the first of the health rules it breaks (jaxslosh.engine.health): the
     # density error, or the effective CFL number dt (c0 + |v|) / h past the edge 0.5.

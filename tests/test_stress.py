@@ -72,8 +72,11 @@ def test_every_step_sensor_peaks_bound_the_sampled_pressure(resonance):
     with h5py.File(resonance.path, "r") as f:
         peak, when = f["sensors/peak_pressure"][()], f["sensors/peak_time"][()]
     t = resonance.sensor_time
-    # each output interval's peak includes its last step, the sampled one
-    assert np.all(peak >= resonance.pressure - 1e-9)
+    # each output interval's peak includes its last step, the sampled one: the same formula
+    # compiled in two places, equal to float32 round-off of the pressures summed (measured:
+    # up to 2.4e-4 Pa; 1 ulp at the deepest sensor's 2.9 kPa)
+    round_off = 2e-6 * np.abs(resonance.pressure).max()
+    assert np.all(peak >= resonance.pressure - round_off)
     # and was reached inside that interval
     assert np.all(when[1:] <= t[1:, None] + 1e-9)
     assert np.all(when[1:] > t[:-1, None] - 1e-9)

@@ -19,7 +19,10 @@ A case is stopped at the first output sample where
 
 and a neighbour list that must grow beyond :data:`MAX_NEIGHBOR_GROWTH` times its first
 capacity stops the case too (clumping or blow-up). Every message starts
-``step N, t = T s:`` and ends with what to change.
+``step N, t = T s:`` and ends with what to change; the error's ``cause`` names the rule
+(:data:`CAUSES`). A single run stopped on :data:`WEAK_COMPRESSIBILITY` goes on from its last
+checkpoint with a doubled sound speed (:func:`raised_sound_speed`, run.sound_speed_raises,
+:mod:`jaxslosh.studies.run`).
 """
 
 from __future__ import annotations
@@ -32,7 +35,8 @@ from jaxslosh.errors import JaxsloshError
 from jaxslosh.sph.timestep import STABLE_CFL
 
 __all__ = ["SimulationError", "MAX_DENSITY_ERROR", "MAX_MACH", "MAX_NEIGHBOR_GROWTH",
-           "health_failure", "clumping_message", "grown_capacity"]
+           "WEAK_COMPRESSIBILITY", "CAUSES", "health_failure", "clumping_message",
+           "grown_capacity", "raised_sound_speed"]
 
 MAX_DENSITY_ERROR = 0.2   # |rho/rho0 - 1| above this is a blown-up weakly-compressible run
 MAX_MACH = 0.5            # |v| / c0 above this: the flow is no longer weakly compressible
@@ -44,42 +48,65 @@ MAX_NEIGHBOR_GROWTH = 2.5
 
 
 
+# The causes a health stop names (SimulationError.cause): the two that a higher sound speed
+# remedies are WEAK_COMPRESSIBILITY (a run stopped on them goes on from its last checkpoint
+# with one, run.sound_speed_raises: jaxslosh.studies.run).
+WEAK_COMPRESSIBILITY = ("density_error", "mach")
+CAUSES = ("blow_up", "left_domain", *WEAK_COMPRESSIBILITY, "cfl", "force", "clumping")
+
+
 class SimulationError(JaxsloshError, RuntimeError):
-    """A run that went bad; the message says the step, the time and the cause."""
+    """A run that went bad; the message says the step, the time and the cause. ``cause`` is
+    one of :data:`CAUSES` where the health rules named it (None otherwise)."""
+
+    def __init__(self, message: str, cause: str | None = None):
+        super().__init__(message)
+        self.cause = cause
+
+
+def raised_sound_speed(c0: float) -> float:
+    """The sound speed (m/s) a run stopped on weak compressibility goes on with: twice ``c0``,
+    to three significant digits (the value the stop message names)."""
+    return float(f"{2.0 * c0:.3g}")
 
 
 def health_failure(health: dict, times: np.ndarray, steps: np.ndarray
-                   ) -> tuple[int, str] | None:
-    """(index of the first bad sample, message) of one case's health rows, or None.
-    ``health`` maps the names of :data:`jaxslosh.output.results.HEALTH_SERIES` (and
-    ``left_domain``) to (n,) rows."""
+                   ) -> tuple[int, str, str] | None:
+    """(index of the first bad sample, message, cause) of one case's health rows, or None;
+    the cause is one of :data:`CAUSES`. ``health`` maps the names of
+    :data:`jaxslosh.output.results.HEALTH_SERIES` (and ``left_domain``) to (n,) rows."""
     for i in range(len(times)):
-        cause = None
+        cause = code = None
         if not bool(health["finite"][i]):
-            cause = "non-finite position, velocity or density (the run blew up)"
+            cause, code = "non-finite position, velocity or density (the run blew up)", "blow_up"
         elif health["left_domain"][i] > 0:
+            code = "left_domain"
             cause = (f"{int(health['left_domain'][i])} particles left the computational "
                      "domain (escaped through a wall or far above the tank)")
         elif health["max_density_error"][i] > MAX_DENSITY_ERROR:
+            code = "density_error"
             cause = (f"density error {health['max_density_error'][i]:.1%} exceeds "
                      f"{MAX_DENSITY_ERROR:.0%} (weak compressibility lost: raise "
                      "numerics.sound_speed (or lower numerics.mach) or lower numerics.cfl)")
         elif health["max_mach"][i] > MAX_MACH:
+            code = "mach"
             cause = (f"a particle moves at {health['max_mach'][i]:.2f} c0 "
                      f"({health['max_speed'][i]:.3g} m/s), above {MAX_MACH} c0 (weak "
                      "compressibility lost: raise numerics.sound_speed or lower numerics.mach)")
         elif health["cfl_number"][i] > STABLE_CFL:
+            code = "cfl"
             cause = (f"the effective CFL number dt (c0 + max|v|) / h = "
                      f"{health['cfl_number'][i]:.3f} exceeds the stability edge {STABLE_CFL} "
                      f"(max |v| = {health['max_speed'][i]:.3g} m/s: lower numerics.cfl or "
                      "numerics.dt)")
         elif health["force_number"][i] > STABLE_CFL:
+            code = "force"
             cause = (f"the force number dt sqrt(max|a| / h) = {health['force_number'][i]:.3f} "
                      f"exceeds the stability edge {STABLE_CFL} (max |a| = "
                      f"{health['max_acceleration'][i]:.3g} m/s^2: lower numerics.cfl or "
                      "numerics.dt)")
         if cause:
-            return i, f"step {int(steps[i])}, t = {times[i]:.4f} s: {cause}"
+            return i, f"step {int(steps[i])}, t = {times[i]:.4f} s: {cause}", code
     return None
 
 

@@ -46,10 +46,12 @@ from jaxslosh.engine.checkpoint import (
 )
 from jaxslosh.engine.health import (
     MAX_NEIGHBOR_GROWTH,
+    WEAK_COMPRESSIBILITY,
     SimulationError,
     clumping_message,
     grown_capacity,
     health_failure,
+    raised_sound_speed,
 )
 from jaxslosh.engine.program import (
     CaseInputs,
@@ -122,8 +124,9 @@ def complete_rows(sim: Simulation, rows: dict, first: dict) -> dict:
     balance = mechanical - at(rows, "tank_work") + at(rows, "dissipation")
     rows["energy/residual"] = (balance + at(rows, "compression") - start("compression")
                                - at(rows, "diffusion_work") - at(rows, "spray_work")
-                               - at(rows, "restart_work"))
-    rows["energy/integration_error"] = balance - at(rows, "pressure_work")
+                               - at(rows, "restart_work") - at(rows, "contact_work"))
+    rows["energy/integration_error"] = (balance - at(rows, "pressure_work")
+                                        - at(rows, "contact_work"))
     return rows
 
 
@@ -135,7 +138,8 @@ def case_summary(sim: Simulation, series: dict[str, np.ndarray]) -> dict:
                    max_cfl_number=float(np.max(series["health/cfl_number"])),
                    max_particles_outside=int(np.max(series["health/particles_outside"])),
                    max_particles_lost=int(np.max(series["health/particles_lost"])),
-                   final_particles_lost=int(series["health/particles_lost"][-1]))
+                   final_particles_lost=int(series["health/particles_lost"][-1]),
+                   wall_contacts=int(series["health/wall_contacts"][-1]))
     if sim.track_peaks:
         peak = series["sensors/peak_pressure"]
         k = np.argmax(peak, axis=0)
@@ -148,7 +152,8 @@ def case_summary(sim: Simulation, series: dict[str, np.ndarray]) -> dict:
                        energy_dissipation=float(series["energy/dissipation"][-1]),
                        energy_diffusion_work=float(series["energy/diffusion_work"][-1]),
                        energy_spray_work=float(series["energy/spray_work"][-1]),
-                       energy_restart_work=float(series["energy/restart_work"][-1]))
+                       energy_restart_work=float(series["energy/restart_work"][-1]),
+                       energy_contact_work=float(series["energy/contact_work"][-1]))
     return summary
 
 
@@ -298,14 +303,14 @@ def advance(batch: Batch, writer, *, mesh=None, width: int = 1,
                         active=active.astype(np.int8), case_ids=np.asarray(batch.ids))
         return f"{checkpoint} (t = {time:.4g} s)"
 
-    def fail(k: int, message: str) -> None:
+    def fail(k: int, message: str, cause: str | None = None) -> None:
         if on_failure == "raise":
             where = f"; the last good checkpoint is {last_good}" if last_good else ""
-            if last_good and "weak compressibility" in message:
+            if last_good and cause in WEAK_COMPRESSIBILITY:
                 where += (f"; to go on from it with a higher sound speed: jaxslosh run "
                           f"--resume {Path(checkpoint).parent} --set numerics.sound_speed="
-                          f"{2.0 * scene.sound_speed:.3g}")
-            raise SimulationError(message + where)
+                          f"{raised_sound_speed(scene.sound_speed):g}")
+            raise SimulationError(message + where, cause)
         writer.set_case_status(batch.ids[k], f"failed: {message}")
         out.failures.append((batch.ids[k], batch.labels[k], message))
         bar.write(f"case {batch.ids[k]} ({batch.labels[k]}) failed: {message}")
@@ -351,7 +356,7 @@ def advance(batch: Batch, writer, *, mesh=None, width: int = 1,
                 message = clumping_message(base_capacity, int(nbrs.max_occupancy), step0,
                                            sys.dt, step0 + n * sys.steps_per_output)
                 for k in np.flatnonzero(overflow):
-                    fail(int(k), message)
+                    fail(int(k), message, "clumping")
                 states, nbrs = heal(states, nbrs)
                 continue
             meas = fetch(meas)                                  # (C, n, ...)
@@ -366,7 +371,7 @@ def advance(batch: Batch, writer, *, mesh=None, width: int = 1,
                     keep = failure[0] + 1                       # up to the first bad sample
                     writer.write([batch.ids[k]], done + 1, times[:keep],
                                  {key: v[k:k + 1, :keep] for key, v in rows.items()})
-                    fail(int(k), failure[1])
+                    fail(int(k), failure[1], failure[2])
             real = [k for k in range(n_real) if active[k]]
             if real:
                 writer.write([batch.ids[k] for k in real], done + 1, times,

@@ -266,6 +266,8 @@ class Simulation:
             max_mach=max_speed / params.c0,
             particles_outside=jnp.sum(outside),
             particles_lost=jnp.sum(through | ~in_domain[:sys.n_fluid]),
+            wall_contacts=(jnp.zeros((), jnp.int32) if state.wall_contacts is None
+                           else state.wall_contacts),
             finite=_finite(state),
             rebuilds=jnp.asarray(rebuilds),
             max_acceleration=max_acc,
@@ -302,7 +304,8 @@ class Simulation:
                         "energy/pressure_work": tally.pressure_work,
                         "energy/diffusion_work": tally.diffusion_work,
                         "energy/spray_work": tally.spray_work,
-                        "energy/restart_work": tally.restart_work})
+                        "energy/restart_work": tally.restart_work,
+                        "energy/contact_work": tally.contact_work})
         return out
 
     def advance_output(self, inputs: CaseInputs, state: SPHState, nbrs):

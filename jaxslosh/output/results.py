@@ -28,6 +28,8 @@ Layout (SI units; T output times, P probes, S sensors, Nf fluid and Nw wall part
     health/particles_outside (T,)  fluid particles across a wall line
     health/particles_lost (T,) fluid particles through a wall (past the first wall-particle
                                layer) or out of the computational domain
+    health/wall_contacts (T,)  fluid particles the walls' elastic contact has turned back
+                               since t = 0 (numerics.wall_contact = "reflect"; 0 without)
     health/finite     (T,)     1 if every position, velocity and density is finite
     health/rebuilds   (T,)     neighbour-list rebuilds in the interval ending at that time
     health/max_acceleration (T,)  m/s^2, max |dv/dt| of the fluid particles
@@ -38,7 +40,8 @@ Layout (SI units; T output times, P probes, S sensors, Nf fluid and Nw wall part
                                run.energy_budget): kinetic, potential, compression,
                                tank_work, dissipation, pressure_work, diffusion_work,
                                spray_work, restart_work (the sound-speed change of a
-                               resume, jaxslosh.sph.integrate), residual,
+                               resume, jaxslosh.sph.integrate), contact_work (the walls'
+                               elastic contacts, jaxslosh.sph.boundaries), residual,
                                integration_error
     snapshots/<k>/    position (Nf, 2) m, velocity (Nf, 2) m/s, density (Nf,) kg/m^3,
                       pressure (Nf,) Pa; attrs time (s), step
@@ -63,8 +66,8 @@ __all__ = ["ResultsWriter", "Results", "SweepWriter", "SweepResults", "load_resu
 
 # The health series every SPH run (and every case of a sweep) writes, one value per output.
 HEALTH_SERIES = ("max_density_error", "spray_particles", "max_speed", "max_mach",
-                 "particles_outside", "particles_lost", "finite", "rebuilds", "max_acceleration",
-                 "cfl_number", "force_number")
+                 "particles_outside", "particles_lost", "wall_contacts", "finite", "rebuilds",
+                 "max_acceleration", "cfl_number", "force_number")
 
 
 class _H5Writer:

@@ -307,6 +307,13 @@ class Numerics:
                            "(the rule before 2026-12-20's last change: a rejoining droplet is "
                            "compressed by the kernel sum it lost, kept to reproduce earlier "
                            "figures)", choices=("give_back", "hold"))
+    wall_contact: str = _f("str", "reflect", doc="reflect: the walls are impermeable, a fluid "
+                           "particle whose drift takes it across a wall line is mirrored back "
+                           "and its normal velocity turned inward (an elastic contact, counted "
+                           "in health/wall_contacts; jaxslosh.sph.boundaries.wall_contact); "
+                           "none: the wall particles' pressure alone keeps the liquid in, as in "
+                           "the paper (a droplet at ambient pressure can pass through a wall)",
+                           choices=("reflect", "none"))
     dtype: str = _f("str", "float32", doc="floating-point precision",
                     choices=("float32", "float64"))
     skin: float = _f("float", 0.35, doc="neighbour-list skin in units of dx", lo=0, hi=3,
@@ -447,6 +454,13 @@ class RunControl:
     energy_budget: bool = _f("bool", True, doc="SPH: integrate the energy budget (tank work, "
                              "dissipation) at every step and write `energy/` (about 10 % "
                              "of a step; runs and sweeps)")
+    sound_speed_raises: int = _f("int", 2, doc="SPH run (not a sweep or a calibration): how "
+                                 "many times a run stopped on weak compressibility (density "
+                                 "error or Mach number) goes on from its last checkpoint with "
+                                 "the sound speed doubled, as `jaxslosh run --resume DIR --set "
+                                 "numerics.sound_speed=2c0` would (each halves the time step "
+                                 "from there; listed in the results' sound_speed_changes); 0 "
+                                 "stops instead", lo=0, hi=6)
 
 
 SWEEP_MODES = ("grid", "zip")

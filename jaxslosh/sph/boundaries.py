@@ -16,6 +16,21 @@ wall pressure is differentiable and has no bin-edge noise.
 
 A dry wall particle (no fluid within 3h) gets p_B = 0. The wall density follows from the
 inverse Tait equation, and wall particles have zero velocity in the tank frame.
+
+Wall contact (numerics.wall_contact = "reflect", :func:`wall_contact`): the wall particles
+repel only through their interpolated pressure, which vanishes near a lone droplet at ambient
+pressure, and inside the wall lattice the pressures of the wall particles around a fluid
+particle balance. So a droplet or a thin jet striking a wall at several m/s can cross the wall
+line and pass through the wall (the closed tank's ceiling and corners under impacts:
+docs/reliability.md). The walls are impermeable: a fluid particle whose drift takes it across
+a wall line is mirrored back across it, and its normal velocity (tank frame) turned inward,
+an elastic contact,
+
+    x -> -x, v_x -> |v_x|   (x < 0);    x -> 2 l - x, v_x -> -|v_x|   (x > l),
+
+and likewise at z = 0 and, with a ceiling, z = H. The tangential velocity is kept. The
+contact is an impulsive wall force that the pair forces do not carry: the energy budget books
+its work (:mod:`jaxslosh.sph.energy`, ``contact_work``) and health/wall_contacts counts it.
 """
 
 from __future__ import annotations
@@ -27,7 +42,11 @@ from jaxslosh.sph.forces import row_sums
 from jaxslosh.sph.kernels import kernel_from_r2
 
 __all__ = ["lattice_spacing", "wall_particles", "sensor_pressure", "wetted_wall_weight",
-           "WETTED_SHARE"]
+           "wall_contact", "WETTED_SHARE", "WALL_CONTACTS"]
+
+# numerics.wall_contact: "reflect" (impermeable walls, :func:`wall_contact`) or "none" (the
+# paper: the wall particles' pressure alone keeps the liquid in).
+WALL_CONTACTS = ("reflect", "none")
 
 # A sensor support whose kernel sum is at least this share of a fully wetted wall's counts as
 # wet (sensors.partial_wetting): the kernel sum of a settled, compressed or disordered wet wall
@@ -103,3 +122,24 @@ def wetted_wall_weight(spacing: tuple[float, float], h, reach: float,
     k = np.arange(-nk, nk) * sz + 0.5 * sz
     r2 = (i[:, None] ** 2 + k[None, :] ** 2).ravel()
     return jnp.sum(kernel_from_r2(jnp.asarray(r2, jnp.asarray(h).dtype), h, kernel))
+
+
+def wall_contact(position, velocity, length: float, height: float, ceiling: bool):
+    """The elastic contact of fluid particles with the tank's wall lines (module docstring).
+
+    ``position`` (Nf, 2) m and ``velocity`` (Nf, 2) m/s in the tank frame, after the drift;
+    ``length`` l, ``height`` H (m) and ``ceiling`` (static) the tank. Returns (position,
+    velocity, contact): a particle across the line x = 0, x = l, z = 0 (or z = H with a
+    ceiling) mirrored back across it, its velocity's component normal to that wall pointing
+    inward, and ``contact`` (Nf,) bool the particles this changed. A particle inside the
+    tank is returned bit for bit."""
+    x, z = position[:, 0], position[:, 1]
+    vx, vz = velocity[:, 0], velocity[:, 1]
+    left, right, bottom = x < 0.0, x > length, z < 0.0
+    top = (z > height) if ceiling else jnp.zeros_like(bottom)
+    x = jnp.where(left, -x, jnp.where(right, 2.0 * length - x, x))
+    vx = jnp.where(left, jnp.abs(vx), jnp.where(right, -jnp.abs(vx), vx))
+    z = jnp.where(bottom, -z, jnp.where(top, 2.0 * height - z, z))
+    vz = jnp.where(bottom, jnp.abs(vz), jnp.where(top, -jnp.abs(vz), vz))
+    contact = left | right | bottom | top
+    return jnp.stack([x, z], axis=-1), jnp.stack([vx, vz], axis=-1), contact

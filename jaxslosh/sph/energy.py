@@ -46,15 +46,18 @@ Their shares of EC's change are booked at every step (both < 0 as a rule),
 (D_i the diffusion's density rate, rho^{n+1,-} the drifted density before the spray rule), so
 
     residual = (KE + PE + EC)(t) - (KE + PE + EC)(0) - W_tank + D(t) - W_diffusion - W_spray
-               - W_restart
+               - W_restart - W_contact
 
 (W_restart: the change of EC when a run is resumed with another sound speed, the same
 pressures at a lower compression, :meth:`~jaxslosh.sph.integrate.SPHSystem.with_sound_speed`;
-0 for a run that keeps its c0) measures the boundary treatment's energy error plus the time
-integration's, and stays small against W_tank and KE in a healthy run. The time
-integration's alone is
+0 for a run that keeps its c0. W_contact: the work of the walls' elastic contacts
+(numerics.wall_contact, :func:`jaxslosh.sph.boundaries.wall_contact`), an impulsive wall
+force outside the pair forces: sum over the contacts of the change of m (|U|^2 / 2 + g Z)
+they make, at t^{n+1} with v^{n+1/2}; 0 in the tank frame, but the walls move) measures
+the boundary treatment's energy error plus the time integration's, and stays small against
+W_tank and KE in a healthy run. The time integration's alone is
 
-    integration_error = (KE + PE)(t) - (KE + PE)(0) - W_tank - W_pressure + D(t),
+    integration_error = (KE + PE)(t) - (KE + PE)(0) - W_tank - W_pressure + D(t) - W_contact,
 
 zero for the semi-discrete equations (the first identity above), so it isolates the leap-frog
 error; residual - integration_error = EC(t) - EC(0) + W_pressure - W_diffusion - W_spray
@@ -75,12 +78,13 @@ from jaxslosh.motion import Motion
 from jaxslosh.sph.forces import SPHParams, pressure_from_density
 
 __all__ = ["EnergyTally", "PowerTerms", "ENERGY_SERIES", "power_terms", "energies",
-           "compression_energy", "specific_compression_energy", "density_correction_work"]
+           "compression_energy", "specific_compression_energy", "density_correction_work",
+           "contact_work"]
 
 # The series a run with an energy budget writes under energy/ in results.h5 (J/m).
 ENERGY_SERIES = ("kinetic", "potential", "compression", "tank_work", "dissipation",
-                 "pressure_work", "diffusion_work", "spray_work", "restart_work", "residual",
-                 "integration_error")
+                 "pressure_work", "diffusion_work", "spray_work", "restart_work", "contact_work",
+                 "residual", "integration_error")
 
 
 @jax.tree_util.register_dataclass
@@ -101,7 +105,8 @@ class EnergyTally:
     an energy budget. ``diffusion_work`` and ``spray_work`` are the compression energy the
     density diffusion and the spray rule have added (< 0: taken out), summed step by step
     (module docstring); ``restart_work`` what a change of the sound speed on resuming has
-    (:meth:`~jaxslosh.sph.integrate.SPHSystem.with_sound_speed`; 0 otherwise)."""
+    (:meth:`~jaxslosh.sph.integrate.SPHSystem.with_sound_speed`; 0 otherwise);
+    ``contact_work`` the work of the walls' contacts (:func:`contact_work`)."""
 
     power: PowerTerms
     tank_work: jax.Array
@@ -110,16 +115,18 @@ class EnergyTally:
     diffusion_work: jax.Array
     spray_work: jax.Array
     restart_work: jax.Array
+    contact_work: jax.Array
 
     @staticmethod
     def start(power: PowerTerms) -> EnergyTally:
         zero = jnp.zeros_like(power.tank)
-        return EnergyTally(power, zero, zero, zero, zero, zero, zero)
+        return EnergyTally(power, zero, zero, zero, zero, zero, zero, zero)
 
     def advance(self, power: PowerTerms, dt, diffusion_work=0.0,
-                spray_work=0.0) -> EnergyTally:
+                spray_work=0.0, contact_work=0.0) -> EnergyTally:
         """Add one step of length dt (s): the powers by the trapezoidal rule, and the step's
-        ``diffusion_work`` and ``spray_work`` (J/m, :func:`density_correction_work`)."""
+        ``diffusion_work`` and ``spray_work`` (J/m, :func:`density_correction_work`) and
+        ``contact_work`` (J/m, :func:`contact_work`)."""
         half = 0.5 * dt
         return EnergyTally(
             power,
@@ -127,7 +134,7 @@ class EnergyTally:
             self.pressure_work + half * (self.power.pressure + power.pressure),
             self.dissipation + half * (self.power.dissipation + power.dissipation),
             self.diffusion_work + diffusion_work, self.spray_work + spray_work,
-            self.restart_work)
+            self.restart_work, self.contact_work + contact_work)
 
 
 def _pitch_state(motion: Motion, t):
@@ -198,6 +205,27 @@ def density_correction_work(mass, density_before, density_drifted, density_after
 
 def energies(motion: Motion, t, position, velocity, density, mass, params: SPHParams):
     """(kinetic, potential, compression) energies (J/m) at time t, inertial frame."""
+    inertial_x, inertial_z, height = _inertial(motion, t, position, velocity)
+    kinetic = 0.5 * jnp.sum(mass * (inertial_x**2 + inertial_z**2))
+    potential = motion.gravity * jnp.sum(mass * height)
+    return kinetic, potential, compression_energy(density, mass, params)
+
+
+def contact_work(motion: Motion, t, mass, before, after, contact):
+    """The work (J/m) of one step's wall contacts: sum over the particles in ``contact``
+    (Nf,) bool of m (|U|^2 / 2 + g Z) after the contact minus before, at time t (s) with the
+    (position, velocity) pairs ``before`` and ``after`` (tank frame; module docstring),
+    particle by particle (no difference of two large sums)."""
+    def specific(position, velocity):          # J/kg
+        ux, uz, height = _inertial(motion, t, position, velocity)
+        return 0.5 * (ux * ux + uz * uz) + motion.gravity * height
+
+    return jnp.sum(jnp.where(contact, mass * (specific(*after) - specific(*before)), 0.0))
+
+
+def _inertial(motion: Motion, t, position, velocity):
+    """(U_x, U_z, Z) of tank-frame (position, velocity) (Nf, 2) at time t: the inertial
+    velocity (m/s) and height (m) of the module docstring."""
     _, surge_velocity, _ = motion.surge_kinematics(t)
     theta, rate = _pitch_state(motion, t)
     cos, sin = jnp.cos(theta), jnp.sin(theta)
@@ -212,6 +240,4 @@ def energies(motion: Motion, t, position, velocity, density, mass, params: SPHPa
         heave, heave_velocity, _ = motion.heave_kinematics(t)
         inertial_z = inertial_z + heave_velocity
         height = height + heave
-    kinetic = 0.5 * jnp.sum(mass * (inertial_x**2 + inertial_z**2))
-    potential = motion.gravity * jnp.sum(mass * height)
-    return kinetic, potential, compression_energy(density, mass, params)
+    return inertial_x, inertial_z, height

@@ -50,10 +50,11 @@ import numpy as np
 from jaxslosh.motion import Motion, body_force, make_motion
 from jaxslosh.scene import Scene
 from jaxslosh.sph import particles
-from jaxslosh.sph.boundaries import sensor_pressure
+from jaxslosh.sph.boundaries import sensor_pressure, wall_contact
 from jaxslosh.sph.energy import (
     EnergyTally,
     compression_energy,
+    contact_work,
     density_correction_work,
     power_terms,
 )
@@ -103,6 +104,8 @@ class SPHState:
                                         # (numerics.spray_ambient; None without it)
     spray_offset: jax.Array | None = None   # (Nf,) kg/m^3, what the spray rule's hold has
                                             # added and not yet given back (ambient_spray)
+    wall_contacts: jax.Array | None = None  # () int32, the wall contacts since t = 0
+                                            # (numerics.wall_contact; None without)
 
 
 class DensityRates(NamedTuple):
@@ -384,8 +387,9 @@ class SPHSystem:
             energy = EnergyTally.start(self._power(motion, step0, self.initial_position,
                                                    velocity, parts))
         offset = None if spray is None else jnp.zeros_like(self.initial_density)
+        contacts = jnp.zeros((), jnp.int32) if self.reflects else None
         state = SPHState(self.initial_position, velocity, self.initial_density,
-                         acc, drho, step0, energy, spray, offset)
+                         acc, drho, step0, energy, spray, offset, contacts)
         return state, nbrs
 
     def with_sound_speed(self, state: SPHState, nbrs, c0_before, step,
@@ -428,11 +432,28 @@ class SPHSystem:
                                    density_rate=drho, step=step, energy=energy,
                                    spray_offset=offset)
 
-    def drift(self, state: SPHState):
-        """First half of a step: (v^{n+1/2}, r^{n+1}) by the kick and the drift."""
+    @property
+    def reflects(self) -> bool:
+        """Whether the walls' elastic contact is on (numerics.wall_contact = "reflect")."""
+        return self.scene.numerics.wall_contact == "reflect"
+
+    def free_drift(self, state: SPHState):
+        """(v^{n+1/2}, r^{n+1}) by the kick and the drift, before any wall contact."""
         dt = jnp.asarray(self.dt, self.dtype)
         v_half = state.velocity + 0.5 * dt * state.acceleration          # kick
         return v_half, state.position + dt * v_half                      # drift
+
+    def drift(self, state: SPHState):
+        """First half of a step: (v^{n+1/2}, r^{n+1}) by the kick and the drift, then the
+        walls' elastic contact (:func:`~jaxslosh.sph.boundaries.wall_contact`; with
+        numerics.wall_contact = "reflect")."""
+        v_half, position = self.free_drift(state)
+        if not self.reflects:
+            return v_half, position
+        tank = self.scene.tank
+        position, v_half, _ = wall_contact(position, v_half, tank.length, tank.height,
+                                           tank.ceiling)
+        return v_half, position
 
     def complete(self, state: SPHState, v_half, position, nbrs, params: SPHParams,
                  motion: Motion | None = None) -> SPHState:
@@ -441,9 +462,17 @@ class SPHSystem:
         With params.spray_ambient a spray particle's drifted density is held at rho0 or above
         (:func:`~jaxslosh.sph.forces.sparse_support`): detached liquid at ambient pressure,
         and what the hold added is given back as the particle's support refills
-        (:func:`~jaxslosh.sph.forces.ambient_spray`)."""
+        (:func:`~jaxslosh.sph.forces.ambient_spray`). ``v_half, position`` are
+        :meth:`drift`'s; where its wall contact changed them (against :meth:`free_drift`, which
+        is recomputed here, bit for bit) the contacts are counted and, with the energy budget,
+        their work booked."""
         dt = jnp.asarray(self.dt, self.dtype)
         step = state.step + 1
+        contacts, free = state.wall_contacts, None
+        if contacts is not None:
+            free = self.free_drift(state)
+            touched = jnp.any((position != free[1]) | (v_half != free[0]), axis=-1)
+            contacts = contacts + jnp.sum(touched, dtype=contacts.dtype)
         pairs = self.fluid_pairs(params, position, v_half, nbrs.idx, state.density)  # (7), (8)
         continuity, diffusion, spray, refill = self.density_rates(
             params, position, v_half, state.density, nbrs.idx, pairs, step, motion)
@@ -460,15 +489,21 @@ class SPHSystem:
                                 pairs, parts=self.energy_budget)
         if not self.energy_budget:
             return SPHState(position, v_half + 0.5 * dt * acc, density, acc, drho, step,  # kick
-                            spray=spray, spray_offset=offset)
+                            spray=spray, spray_offset=offset, wall_contacts=contacts)
         acc, parts = acc
         velocity = v_half + 0.5 * dt * acc                               # kick
         diffusion_work, spray_work = density_correction_work(
             self.fluid_mass, state.density, drifted, None if spray is None else density,
             diffusion, dt, params)
+        contact = 0.0
+        if free is not None:
+            contact = contact_work(self.motion if motion is None else motion,
+                                   self.time_of(step), self.fluid_mass, (free[1], free[0]),
+                                   (position, v_half), touched)
         energy = state.energy.advance(self._power(motion, step, position, velocity, parts), dt,
-                                      diffusion_work, spray_work)
-        return SPHState(position, velocity, density, acc, drho, step, energy, spray, offset)
+                                      diffusion_work, spray_work, contact)
+        return SPHState(position, velocity, density, acc, drho, step, energy, spray, offset,
+                        contacts)
 
     def settle(self, state: SPHState, nbrs, steps: int, rate: float):
         """The initial state relaxed to the scheme's own equilibrium: ``steps`` (static) steps

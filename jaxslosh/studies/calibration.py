@@ -294,7 +294,7 @@ def _stop_if_unhealthy(sim, info) -> None:
     steps = sim.system.steps_per_output * (np.arange(n) + 1)
     failure = health_failure(health, steps * sim.system.dt, steps)
     if failure is not None:
-        raise SimulationError(failure[1])
+        raise SimulationError(failure[1], failure[2])
 
 
 @with_float64
@@ -365,7 +365,7 @@ def sph_misfit(scene: Scene, record_time, record_elevation, names: tuple[str, ..
             if grown_capacity(capacity) > MAX_NEIGHBOR_GROWTH * base_capacity:
                 steps = n_outputs * sim.system.steps_per_output
                 raise SimulationError(clumping_message(base_capacity, capacity, 0,
-                                                       sim.system.dt, steps))
+                                                       sim.system.dt, steps), "clumping")
             state["nbrs"] = sim.system.neighbors.allocate(start, grown_capacity(capacity))
 
     def value_and_grad(values):

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxslosh.engine.checkpoint import CHECKPOINT_NAME, ZERO_IF_MISSING_SERIES, load_checkpoint
-from jaxslosh.engine.health import SimulationError
+from jaxslosh.engine.health import WEAK_COMPRESSIBILITY, SimulationError, raised_sound_speed
 from jaxslosh.engine.host import Batch, advance, case_summary
 from jaxslosh.engine.program import (
     Simulation,
@@ -54,6 +54,10 @@ def run(scene: Scene, out: str | Path | None = None, progress: bool = True,
     ``model_reason``). Returns the :class:`~jaxslosh.output.results.Results`. Raises
     :class:`SimulationError` if an SPH run goes bad; what was written before stays in the file,
     whose ``status`` attribute says why, and ``out/checkpoint.h5`` holds the last good state.
+    A run stopped on weak compressibility (the density error or the Mach number) first goes
+    on from that checkpoint with the sound speed doubled, up to run.sound_speed_raises times
+    in all (:func:`resume` with ``{"numerics.sound_speed": 2 c0}``; printed, and listed in
+    the attribute ``sound_speed_changes``).
     An SPH run writes ``out/checkpoint.h5`` every run.checkpoint_interval; :func:`resume`
     continues a run that was killed. ``neighbor_capacity`` fixes the initial neighbour slots
     per particle (default automatic; a small value exercises the overflow recovery).
@@ -74,7 +78,45 @@ def run(scene: Scene, out: str | Path | None = None, progress: bool = True,
     extra = {}
     if choice is not None:
         extra = dict(model="sph", model_requested="auto", model_reason=choice["reason"])
-    return _run_sph(make_simulation(scene), out, progress, plot, neighbor_capacity, extra)
+    return _raising_sound_speed(out, progress, plot, lambda: _run_sph(
+        make_simulation(scene), out, progress, plot, neighbor_capacity, extra))
+
+
+def _raising_sound_speed(out: Path, progress: bool, plot: bool, go):
+    """``go()`` (a run or a resume of the run in ``out``), going on from the last checkpoint
+    with a doubled sound speed each time it stops on weak compressibility, while
+    run.sound_speed_raises allows (:func:`run`)."""
+    while True:
+        try:
+            return go()
+        except SimulationError as exc:
+            c0 = _next_sound_speed(out, exc)
+            if c0 is None:
+                raise
+            if progress:
+                print(f"stopped: {exc}\ngoing on from the last good checkpoint with "
+                      f"numerics.sound_speed = {c0:g} m/s (run.sound_speed_raises)")
+            go = lambda c0=c0: _resume(out, progress, plot, {"numerics.sound_speed": c0})  # noqa: E731
+
+
+def _next_sound_speed(out: Path, exc: SimulationError) -> float | None:
+    """The sound speed a run stopped by ``exc`` goes on with, or None: not a weak-
+    compressibility stop, no checkpoint, a settled scene (a resume settles again) or
+    run.sound_speed_raises spent (counting every change of the run's sound speed)."""
+    from jaxslosh.scene import scene_from_toml
+
+    if exc.cause not in WEAK_COMPRESSIBILITY:
+        return None
+    try:
+        ckpt = load_checkpoint(out)
+    except (FileNotFoundError, OSError, KeyError):
+        return None
+    scene = scene_from_toml(ckpt.attrs["config_toml"], source=ckpt.attrs.get("scene_source")
+                            or None)
+    changes = np.asarray(ckpt.attrs.get("sound_speed_changes", np.zeros((0, 3))))
+    if scene.numerics.settle > 0 or len(changes) >= scene.run.sound_speed_raises:
+        return None
+    return raised_sound_speed(scene.sound_speed)
 
 
 # The scene keys a run may change when it is resumed (:func:`resume`): the sound speed, the
@@ -101,11 +143,21 @@ def resume(out: str | Path, progress: bool = True, plot: bool = True,
     same pressures (:meth:`~jaxslosh.sph.integrate.SPHSystem.with_sound_speed`), the time step
     follows the new c0, results.h5 keeps the rows before the checkpoint and its attributes
     ``config_toml`` and ``sound_speed`` take the new scene, ``sound_speed_changes`` lists
-    (t, c0 before, c0 after) of each change. Only :data:`RESUME_KEYS` can change.
+    (t, c0 before, c0 after) of each change. Only :data:`RESUME_KEYS` can change. A resumed
+    run that stops on weak compressibility goes on with a doubled sound speed as :func:`run`
+    does (run.sound_speed_raises).
     """
+    out = Path(out)
+    if _is_sweep(out):
+        return _resume(out, progress, plot, overrides)
+    return _raising_sound_speed(out, progress, plot,
+                                lambda: _resume(out, progress, plot, overrides))
+
+
+def _resume(out: Path, progress: bool, plot: bool, overrides):
+    """:func:`resume` without the sound-speed raises."""
     from jaxslosh.scene import parse_override, scene_from_toml
 
-    out = Path(out)
     if isinstance(overrides, list | tuple):
         overrides = dict(parse_override(o) for o in overrides)
     overrides = dict(overrides or {})
