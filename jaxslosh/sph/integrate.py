@@ -463,15 +463,16 @@ class SPHSystem:
         (:func:`~jaxslosh.sph.forces.sparse_support`): detached liquid at ambient pressure,
         and what the hold added is given back as the particle's support refills
         (:func:`~jaxslosh.sph.forces.ambient_spray`). ``v_half, position`` are
-        :meth:`drift`'s; where its wall contact changed them (against :meth:`free_drift`, which
-        is recomputed here, bit for bit) the contacts are counted and, with the energy budget,
-        their work booked."""
+        :meth:`drift`'s; the particles its wall contact turned back (those across a wall line
+        after :meth:`free_drift`, recomputed here: O(N)) are counted and, with the energy
+        budget, the contacts' work is booked."""
         dt = jnp.asarray(self.dt, self.dtype)
         step = state.step + 1
         contacts, free = state.wall_contacts, None
         if contacts is not None:
             free = self.free_drift(state)
-            touched = jnp.any((position != free[1]) | (v_half != free[0]), axis=-1)
+            tank = self.scene.tank
+            touched = wall_contact(free[1], free[0], tank.length, tank.height, tank.ceiling)[2]
             contacts = contacts + jnp.sum(touched, dtype=contacts.dtype)
         pairs = self.fluid_pairs(params, position, v_half, nbrs.idx, state.density)  # (7), (8)
         continuity, diffusion, spray, refill = self.density_rates(
