@@ -18,11 +18,13 @@ the positions:
     a^{n+1}   = a(r^{n+1}, v^{n+1/2}, rho^{n+1}, t^{n+1})                eqs. (8)-(9), (14)-(17)
     v^{n+1}   = v^{n+1/2} + dt/2 a^{n+1}                                 kick
 
-The continuity pass needs positions and velocities only. Lagging the density behind the
-positions instead (rho^{n+1/2} = rho^n + dt/2 (drho/dt)^n, the naive half-step form) made the
-acoustic modes blow up in still water above CFL ~ 0.1; this form ran stably up to CFL 0.5
-(measured on the Faltinsen scene), which is therefore the limit above which a fixed
-numerics.dt is rejected.
+After the drift, a particle across a wall line is turned back at it (the walls' elastic
+contact, numerics.wall_contact: :func:`jaxslosh.sph.boundaries.wall_contact`), so r^{n+1}
+and v^{n+1/2} are the contact's. The continuity pass needs positions and velocities only.
+Lagging the density behind the positions instead (rho^{n+1/2} = rho^n + dt/2 (drho/dt)^n,
+the naive half-step form) made the acoustic modes blow up in still water above CFL ~ 0.1;
+this form ran stably up to CFL 0.5 (measured on the Faltinsen scene), which is therefore the
+limit above which a fixed numerics.dt is rejected.
 
 Order: the (r, v) kicks and drift are velocity Verlet, but the density drifts with the rate
 at the end-of-step positions (an endpoint rule), so the scheme is first order in dt overall:
