@@ -56,12 +56,14 @@ CAUSES = ("blow_up", "left_domain", *WEAK_COMPRESSIBILITY, "cfl", "force", "clum
 
 
 class SimulationError(JaxsloshError, RuntimeError):
-    """A run that went bad; the message says the step, the time and the cause. ``cause`` is
-    one of :data:`CAUSES` where the health rules named it (None otherwise)."""
+    """A run that went bad; the message says the step, the time and the cause, and where to
+    go on from. ``cause`` is one of :data:`CAUSES` where the health rules named it (None
+    otherwise); ``stop`` the step, time and cause alone."""
 
-    def __init__(self, message: str, cause: str | None = None):
+    def __init__(self, message: str, cause: str | None = None, stop: str | None = None):
         super().__init__(message)
         self.cause = cause
+        self.stop = stop or message   # the health rule's message alone (no remedies)
 
 
 def raised_sound_speed(c0: float) -> float:

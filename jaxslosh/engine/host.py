@@ -310,7 +310,7 @@ def advance(batch: Batch, writer, *, mesh=None, width: int = 1,
                 where += (f"; to go on from it with a higher sound speed: jaxslosh run "
                           f"--resume {Path(checkpoint).parent} --set numerics.sound_speed="
                           f"{raised_sound_speed(scene.sound_speed):g}")
-            raise SimulationError(message + where, cause)
+            raise SimulationError(message + where, cause, message)
         writer.set_case_status(batch.ids[k], f"failed: {message}")
         out.failures.append((batch.ids[k], batch.labels[k], message))
         bar.write(f"case {batch.ids[k]} ({batch.labels[k]}) failed: {message}")
@@ -383,7 +383,8 @@ def advance(batch: Batch, writer, *, mesh=None, width: int = 1,
                 snapshot(done)
             if ckpt_every and (done % ckpt_every == 0 or done == sim.n_outputs):
                 last_good = save(done)
-            bar.update(n * scene.run.output_interval)
+            # (clamped: the increments' float sum may pass the total by a rounding)
+            bar.update(max(0.0, min(n * scene.run.output_interval, bar.total - bar.n)))
             elapsed = wallclock.perf_counter() - t_start
             rate = (done - done_at_start) * scene.run.output_interval / elapsed
             bar.set_postfix_str(f"{n_real} case{'s' if n_real > 1 else ''}, "

@@ -94,7 +94,7 @@ def _raising_sound_speed(out: Path, progress: bool, plot: bool, go):
             if c0 is None:
                 raise
             if progress:
-                print(f"stopped: {exc}\ngoing on from the last good checkpoint with "
+                print(f"stopped at {exc.stop}\ngoing on from the last good checkpoint with "
                       f"numerics.sound_speed = {c0:g} m/s (run.sound_speed_raises)")
             go = lambda c0=c0: _resume(out, progress, plot, {"numerics.sound_speed": c0})  # noqa: E731
 
