@@ -59,7 +59,7 @@ def stress_run(name: str, out: Path, overrides: dict, sweeps: bool = False) -> d
                 duration=scene.run.duration, max_density_error=largest("max_density_error"),
                 max_mach=largest("max_mach"), particles_outside=int(largest("particles_outside")),
                 particles_lost=int(largest("particles_lost")),
-                wall_contacts=int(largest("wall_contacts")) if "wall_contacts" in health else 0,
+                wall_contacts=int(largest("wall_contacts")),
                 sound_speed_changes=np.asarray(res.attrs.get("sound_speed_changes",
                                                              np.zeros((0, 3)))).tolist(),
                 wall_s=round(wall, 1))

@@ -48,7 +48,7 @@ import numpy as np
 from jaxslosh.motion import Motion, make_motion
 from jaxslosh.output.results import HEALTH_SERIES
 from jaxslosh.scene import Scene, on_side_wall
-from jaxslosh.sph.boundaries import wetted_wall_weight
+from jaxslosh.sph.boundaries import across_wall_lines, wetted_wall_weight
 from jaxslosh.sph.energy import ENERGY_SERIES, energies
 from jaxslosh.sph.forces import (
     SPHParams,
@@ -245,10 +245,9 @@ class Simulation:
         tank = self.scene.tank
         x, z = state.position[:, 0], state.position[:, 1]
         half_x, half_z = 0.5 * sys.spacing[0], 0.5 * sys.spacing[1]
-        outside = (x < 0) | (x > tank.length) | (z < 0)
+        outside = across_wall_lines(state.position, tank.length, tank.height, tank.ceiling)
         through = (x < -half_x) | (x > tank.length + half_x) | (z < -half_z)
         if tank.ceiling:
-            outside = outside | (z > tank.height)
             through = through | (z > tank.height + half_z)
         in_domain = sys.neighbors.inside(sys.all_positions(state.position))
         max_speed = jnp.sqrt(jnp.max(jnp.sum(state.velocity**2, axis=-1)))

@@ -42,7 +42,7 @@ from jaxslosh.sph.forces import row_sums
 from jaxslosh.sph.kernels import kernel_from_r2
 
 __all__ = ["lattice_spacing", "wall_particles", "sensor_pressure", "wetted_wall_weight",
-           "wall_contact", "WETTED_SHARE", "WALL_CONTACTS"]
+           "wall_contact", "across_wall_lines", "WETTED_SHARE", "WALL_CONTACTS"]
 
 # numerics.wall_contact: "reflect" (impermeable walls, :func:`wall_contact`) or "none" (the
 # paper: the wall particles' pressure alone keeps the liquid in).
@@ -135,11 +135,27 @@ def wall_contact(position, velocity, length: float, height: float, ceiling: bool
     tank is returned bit for bit."""
     x, z = position[:, 0], position[:, 1]
     vx, vz = velocity[:, 0], velocity[:, 1]
-    left, right, bottom = x < 0.0, x > length, z < 0.0
-    top = (z > height) if ceiling else jnp.zeros_like(bottom)
+    left, right, bottom, top = _crossings(position, length, height, ceiling)
     x = jnp.where(left, -x, jnp.where(right, 2.0 * length - x, x))
     vx = jnp.where(left, jnp.abs(vx), jnp.where(right, -jnp.abs(vx), vx))
     z = jnp.where(bottom, -z, jnp.where(top, 2.0 * height - z, z))
     vz = jnp.where(bottom, jnp.abs(vz), jnp.where(top, -jnp.abs(vz), vz))
     contact = left | right | bottom | top
     return jnp.stack([x, z], axis=-1), jnp.stack([vx, vz], axis=-1), contact
+
+
+def across_wall_lines(position, length: float, height: float, ceiling: bool):
+    """(Nf,) bool: the particles at ``position`` (Nf, 2) m, tank frame, across a wall line of
+    the tank (x < 0, x > l, z < 0, and z > H with a ``ceiling``): those :func:`wall_contact`
+    turns back."""
+    left, right, bottom, top = _crossings(position, length, height, ceiling)
+    return left | right | bottom | top
+
+
+def _crossings(position, length, height, ceiling):
+    """(left, right, bottom, top) (Nf,) bool each: across x = 0, x = l, z = 0, z = H (no
+    ceiling: top all False)."""
+    x, z = position[:, 0], position[:, 1]
+    bottom = z < 0.0
+    top = (z > height) if ceiling else jnp.zeros_like(bottom)
+    return x < 0.0, x > length, bottom, top

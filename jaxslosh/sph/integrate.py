@@ -52,7 +52,7 @@ import numpy as np
 from jaxslosh.motion import Motion, body_force, make_motion
 from jaxslosh.scene import Scene
 from jaxslosh.sph import particles
-from jaxslosh.sph.boundaries import sensor_pressure, wall_contact
+from jaxslosh.sph.boundaries import across_wall_lines, sensor_pressure, wall_contact
 from jaxslosh.sph.energy import (
     EnergyTally,
     compression_energy,
@@ -474,7 +474,7 @@ class SPHSystem:
         if contacts is not None:
             free = self.free_drift(state)
             tank = self.scene.tank
-            touched = wall_contact(free[1], free[0], tank.length, tank.height, tank.ceiling)[2]
+            touched = across_wall_lines(free[1], tank.length, tank.height, tank.ceiling)
             contacts = contacts + jnp.sum(touched, dtype=contacts.dtype)
         pairs = self.fluid_pairs(params, position, v_half, nbrs.idx, state.density)  # (7), (8)
         continuity, diffusion, spray, refill = self.density_rates(

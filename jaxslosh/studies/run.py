@@ -96,27 +96,35 @@ def _raising_sound_speed(out: Path, progress: bool, plot: bool, go):
             if progress:
                 print(f"stopped at {exc.stop}\ngoing on from the last good checkpoint with "
                       f"numerics.sound_speed = {c0:g} m/s (run.sound_speed_raises)")
-            go = lambda c0=c0: _resume(out, progress, plot, {"numerics.sound_speed": c0})  # noqa: E731
+            go = lambda c0=c0: _resume_run(out, progress, plot,  # noqa: E731
+                                           {"numerics.sound_speed": c0})
 
 
 def _next_sound_speed(out: Path, exc: SimulationError) -> float | None:
     """The sound speed a run stopped by ``exc`` goes on with, or None: not a weak-
     compressibility stop, no checkpoint, a settled scene (a resume settles again) or
     run.sound_speed_raises spent (counting every change of the run's sound speed)."""
-    from jaxslosh.scene import scene_from_toml
-
     if exc.cause not in WEAK_COMPRESSIBILITY:
         return None
     try:
         ckpt = load_checkpoint(out)
     except (FileNotFoundError, OSError, KeyError):
         return None
-    scene = scene_from_toml(ckpt.attrs["config_toml"], source=ckpt.attrs.get("scene_source")
-                            or None)
-    changes = np.asarray(ckpt.attrs.get("sound_speed_changes", np.zeros((0, 3))))
+    scene, changes = _stored(ckpt)
     if scene.numerics.settle > 0 or len(changes) >= scene.run.sound_speed_raises:
         return None
     return raised_sound_speed(scene.sound_speed)
+
+
+def _stored(ckpt) -> tuple[Scene, list[tuple[float, float, float]]]:
+    """The scene a checkpoint was written with, and its sound-speed changes so far
+    ((t, c0 before, c0 after) each)."""
+    from jaxslosh.scene import scene_from_toml
+
+    scene = scene_from_toml(ckpt.attrs["config_toml"], source=ckpt.attrs.get("scene_source")
+                            or None)
+    changes = np.asarray(ckpt.attrs.get("sound_speed_changes", np.zeros((0, 3))))
+    return scene, [tuple(row) for row in changes]
 
 
 # The scene keys a run may change when it is resumed (:func:`resume`): the sound speed, the
@@ -147,17 +155,9 @@ def resume(out: str | Path, progress: bool = True, plot: bool = True,
     run that stops on weak compressibility goes on with a doubled sound speed as :func:`run`
     does (run.sound_speed_raises).
     """
+    from jaxslosh.scene import parse_override
+
     out = Path(out)
-    if _is_sweep(out):
-        return _resume(out, progress, plot, overrides)
-    return _raising_sound_speed(out, progress, plot,
-                                lambda: _resume(out, progress, plot, overrides))
-
-
-def _resume(out: Path, progress: bool, plot: bool, overrides):
-    """:func:`resume` without the sound-speed raises."""
-    from jaxslosh.scene import parse_override, scene_from_toml
-
     if isinstance(overrides, list | tuple):
         overrides = dict(parse_override(o) for o in overrides)
     overrides = dict(overrides or {})
@@ -174,16 +174,20 @@ def _resume(out: Path, progress: bool, plot: bool, overrides):
         from jaxslosh.studies.sweep import resume_sweep
 
         return resume_sweep(out, progress=progress, plot=plot)
+    return _raising_sound_speed(out, progress, plot,
+                                lambda: _resume_run(out, progress, plot, overrides))
+
+
+def _resume_run(out: Path, progress: bool, plot: bool, overrides: dict):
+    """:func:`resume` of a single run with the (checked) ``overrides``, without the
+    sound-speed raises."""
     ckpt = load_checkpoint(out)
-    scene = scene_from_toml(ckpt.attrs["config_toml"], source=ckpt.attrs.get("scene_source")
-                            or None)
+    scene, changes = _stored(ckpt)
     done = load_if_complete(out, scene)
     if done is not None:
         print(f"{out}: the run already completed; nothing to resume")
         return done
     extra = {k: ckpt.attrs[k] for k in ("model_requested", "model_reason") if k in ckpt.attrs}
-    changes = [tuple(row) for row in np.asarray(ckpt.attrs.get("sound_speed_changes",
-                                                               np.zeros((0, 3))))]
     before = None
     stored = scene
     if overrides:
