@@ -218,9 +218,10 @@ def forced(dx: float, variant: str, out: Path, mode_probes: int = 0) -> dict:
 
 
 def still(dx: float, variant: str, out: Path) -> dict:
+    # the tank at rest whatever the variant's --set (a scene of its own may set the amplitude)
     scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": dx, "run.output_interval": 0.01,
-                                         "run.duration": 3.0, "surge.amplitude": 1e-12,
-                                         **VARIANTS[variant]})
+                                         "run.duration": 3.0, **VARIANTS[variant],
+                                         "surge.amplitude": 1e-12})
     e = _run(scene, out / f"still_{variant}_{dx}")[0].elevation[:, 0]
     return dict(case="still", variant=variant, dx=dx,
                 still_rms_mm=float(np.sqrt(np.mean(e**2)) * 1e3),
@@ -244,13 +245,15 @@ def decay(dx: float, variant: str, out: Path) -> dict:
                 fit_rms_mm=float(np.std(fit.fun) * 1e3))
 
 
-def imbalance(dx: float) -> dict:
+def imbalance(dx: float, extra: dict | None = None) -> dict:
     """The initial acceleration of the lattice at rest (m/s^2): the mean vertical one of the
     top two rows away from the walls and the largest horizontal one at the free-surface
-    corner (zero for a discretisation in equilibrium)."""
+    corner (zero for a discretisation in equilibrium), in the scene with the --set
+    overrides ``extra``."""
     from jaxslosh.sph.integrate import make_system
 
-    scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": dx, "surge.amplitude": 1e-12})
+    scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": dx, **(extra or {}),
+                                         "surge.amplitude": 1e-12})
     state, _ = make_system(scene).init()
     a, x = np.asarray(state.acceleration), np.asarray(state.position)
     d, l, sz = scene.fluid.depth, scene.tank.length, _vertical_spacing(scene)
@@ -311,7 +314,7 @@ def main(argv=None) -> None:
     out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="convergence-"))
 
     def rows():
-        yield imbalance(0.02)
+        yield imbalance(0.02, extra)
         done = []
         for v in args.variants:
             for dx in args.dx:

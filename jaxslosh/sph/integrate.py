@@ -175,8 +175,10 @@ class SPHSystem:
         with the tank (v = 0 in its frame). Positions and velocities of the neighbours are
         fetched in one gather of (x, z, vx, vz) rows; given the fluid ``density`` (Nf,) and
         with density diffusion or params.spray_ambient on, the same gather fetches the
-        neighbours' (rho, m) as ``thermo`` (Nf, K, 2) (wall slots (1, 0); else None), which
-        the diffusion and the spray rule need: one gather instead of two."""
+        neighbours' (rho, m, V = m / rho) as ``thermo`` (Nf, K, 3) (wall slots (1, 0, 0); else
+        None), which eq. (7), the diffusion and the spray rule need: one gather instead of
+        three, and V divided once per particle instead of once per pair (measured:
+        benchmarks/step_variants.py)."""
         nf, nw = self.n_fluid, self.n_wall
         idx_f = idx[:nf]
         mask = idx_f < nf + nw
@@ -185,20 +187,24 @@ class SPHSystem:
                    jnp.concatenate([velocity, jnp.zeros((nw, 2), velocity.dtype)])]
         with_thermo = density is not None and params.needs_neighbour_density
         if with_thermo:
+            zeros = jnp.zeros((nw,), density.dtype)
             columns.append(jnp.stack(
                 [jnp.concatenate([density, jnp.ones((nw,), density.dtype)]),
-                 jnp.concatenate([self.fluid_mass, jnp.zeros((nw,), density.dtype)])], axis=1))
+                 jnp.concatenate([self.fluid_mass, zeros]),
+                 jnp.concatenate([self.fluid_mass / density, zeros])], axis=1))
         gathered = jnp.concatenate(columns, axis=1)[j]
         pairs = pair_geometry(position, velocity, gathered[..., :2], gathered[..., 2:4],
                               mask, params.h, params.kernel)
         return j, mask, pairs, (gathered[..., 4:] if with_thermo else None)
 
-    def _continuity_masses(self, density, j):
+    def _continuity_masses(self, density, j, fluid_mass_j=None):
         """Neighbour masses in eq. (7) (Nf, K): a wall particle has the fixed volume V_w of its
         lattice cell and enters with the mass rho_i V_w of the fluid particle it meets (the
-        fluid volume it replaces)."""
+        fluid volume it replaces). ``fluid_mass_j`` (Nf, K): the neighbours' masses where
+        the caller has gathered them (:meth:`fluid_pairs`' thermo), else gathered here."""
         nf, nw = self.n_fluid, self.n_wall
-        fluid_mass_j = jnp.concatenate([self.fluid_mass, jnp.zeros((nw,), self.dtype)])[j]
+        if fluid_mass_j is None:
+            fluid_mass_j = jnp.concatenate([self.fluid_mass, jnp.zeros((nw,), self.dtype)])[j]
         return jnp.where(j >= nf, density[:, None] * self.wall_volume, fluid_mass_j)
 
     def density_rate(self, params: SPHParams, position, velocity, density, idx, pairs=None,
@@ -229,9 +235,9 @@ class SPHSystem:
         (the spray rule's refill, :func:`~jaxslosh.sph.forces.ambient_spray`)."""
         j, mask, geometry, thermo = (self.fluid_pairs(params, position, velocity, idx, density)
                                      if pairs is None else pairs)
-        masses = self._continuity_masses(density, j)
-        if not params.needs_neighbour_density:
-            return DensityRates(continuity_rate(geometry, masses))
+        if thermo is None:      # (no density diffusion and no spray rule)
+            return DensityRates(continuity_rate(geometry, self._continuity_masses(density, j)))
+        masses = self._continuity_masses(density, j, thermo[..., 1])
         nf, nw = self.n_fluid, self.n_wall
         fluid_j = mask & (j < nf)
         # the fluid share only where the spray rule gives its hold back (static)
@@ -240,7 +246,7 @@ class SPHSystem:
                         else (continuity_rate(geometry, masses), None))
         # (rho, m) of the neighbours, wall slots masked out: gathered with the kinematics
         rho_j = thermo[..., 0]
-        volume_j = thermo[..., 1] / rho_j
+        volume_j = thermo[..., 2]
         if params.density_diffusion == "none":
             return DensityRates(rate, None, sparse_support(geometry, volume_j, fluid_j), refill)
         force = None
