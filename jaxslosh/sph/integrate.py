@@ -176,9 +176,10 @@ class SPHSystem:
         fetched in one gather of (x, z, vx, vz) rows; given the fluid ``density`` (Nf,) and
         with density diffusion or params.spray_ambient on, the same gather fetches the
         neighbours' (rho, m, V = m / rho) as ``thermo`` (Nf, K, 3) (wall slots (1, 0, 0); else
-        None), which eq. (7), the diffusion and the spray rule need: one gather instead of
-        three, and V divided once per particle instead of once per pair (measured:
-        benchmarks/step_variants.py)."""
+        None), which eq. (7), the diffusion and the spray rule need: one gather for all of
+        them, V divided once per particle instead of once per pair (eq. 7's masses had a
+        gather of their own before 2026-12-21; 1.04x, within the machine's drift:
+        benchmarks/throughput_against.py, docs/throughput_against_volume.json)."""
         nf, nw = self.n_fluid, self.n_wall
         idx_f = idx[:nf]
         mask = idx_f < nf + nw
@@ -244,7 +245,7 @@ class SPHSystem:
         rate, refill = (continuity_rate(geometry, masses, fluid_j)
                         if params.spray_ambient and params.spray_rejoin == "give_back"
                         else (continuity_rate(geometry, masses), None))
-        # (rho, m) of the neighbours, wall slots masked out: gathered with the kinematics
+        # (rho, V) of the neighbours, wall slots masked out: gathered with the kinematics
         rho_j = thermo[..., 0]
         volume_j = thermo[..., 2]
         if params.density_diffusion == "none":
