@@ -243,12 +243,10 @@ class Simulation:
         sys = self.bound(inputs)
         params = inputs.params
         tank = self.scene.tank
-        x, z = state.position[:, 0], state.position[:, 1]
-        half_x, half_z = 0.5 * sys.spacing[0], 0.5 * sys.spacing[1]
-        outside = across_wall_lines(state.position, tank.length, tank.height, tank.ceiling)
-        through = (x < -half_x) | (x > tank.length + half_x) | (z < -half_z)
-        if tank.ceiling:
-            through = through | (z > tank.height + half_z)
+        walls = (state.position, tank.length, tank.height, tank.ceiling)
+        outside = across_wall_lines(*walls)
+        # past the first layer of wall particles, half a spacing into the walls
+        through = across_wall_lines(*walls, margin=(0.5 * sys.spacing[0], 0.5 * sys.spacing[1]))
         in_domain = sys.neighbors.inside(sys.all_positions(state.position))
         max_speed = jnp.sqrt(jnp.max(jnp.sum(state.velocity**2, axis=-1)))
         max_acc = jnp.sqrt(jnp.max(jnp.sum(state.acceleration**2, axis=-1)))

@@ -144,18 +144,21 @@ def wall_contact(position, velocity, length: float, height: float, ceiling: bool
     return jnp.stack([x, z], axis=-1), jnp.stack([vx, vz], axis=-1), contact
 
 
-def across_wall_lines(position, length: float, height: float, ceiling: bool):
+def across_wall_lines(position, length: float, height: float, ceiling: bool,
+                      margin: tuple[float, float] = (0.0, 0.0)):
     """(Nf,) bool: the particles at ``position`` (Nf, 2) m, tank frame, across a wall line of
     the tank (x < 0, x > l, z < 0, and z > H with a ``ceiling``): those :func:`wall_contact`
-    turns back."""
-    left, right, bottom, top = _crossings(position, length, height, ceiling)
+    turns back. With ``margin`` (mx, mz) in m, across the lines moved that far out into the
+    walls instead (x < -mx, x > l + mx, z < -mz, z > H + mz)."""
+    left, right, bottom, top = _crossings(position, length, height, ceiling, margin)
     return left | right | bottom | top
 
 
-def _crossings(position, length, height, ceiling):
-    """(left, right, bottom, top) (Nf,) bool each: across x = 0, x = l, z = 0, z = H (no
-    ceiling: top all False)."""
+def _crossings(position, length, height, ceiling, margin=(0.0, 0.0)):
+    """(left, right, bottom, top) (Nf,) bool each: across x = -mx, x = l + mx, z = -mz,
+    z = H + mz for ``margin`` (mx, mz) (no ceiling: top all False)."""
     x, z = position[:, 0], position[:, 1]
-    bottom = z < 0.0
-    top = (z > height) if ceiling else jnp.zeros_like(bottom)
-    return x < 0.0, x > length, bottom, top
+    mx, mz = margin
+    bottom = z < -mz
+    top = (z > height + mz) if ceiling else jnp.zeros_like(bottom)
+    return x < -mx, x > length + mx, bottom, top
