@@ -8,7 +8,8 @@ same state with numba (its cell list rebuilt at every step). One JSON line per c
 
     code, neighbors (builder), dx, particles, fluid, wall, steps, rebuilds, neighbor_slots,
     ms_per_step,
-    particle_steps_per_s, pair_interactions_per_s (fluid rows' pairs within 3h, from jaxslosh's
+    particle_steps_per_s, pair_interactions_per_s (fluid rows' pairs within the kernel's
+    support, 3h or 2h, from jaxslosh's
     list at the end of the window), wall_s_per_sim_s, est_wall_10s_s / est_wall_50s_s (steps
     of 10 s / 50 s of this scene at this rate), compile_s, peak_rss_mb, device
 
@@ -21,6 +22,10 @@ checked against jaxslosh's at the timed state (``rate_check``: largest relative 
     python benchmarks/throughput.py --neighbors cells jax-md     # both list builders
     python benchmarks/throughput.py --density-diffusion none antuono --no-numba   # its cost
     python benchmarks/throughput.py --wall-contact reflect none --no-numba   # the contact's
+    python benchmarks/throughput.py --kernel gaussian_c1 wendland_c2:1.5 --no-numba  # kernels
+
+``--kernel NAME[:H_OVER_DX]`` sets numerics.kernel (and numerics.h_over_dx, default the
+scene's 1.3); each row then carries kernel, h_over_dx and its pairs within the kernel's support.
 
 Numba runs with OMP_WAIT_POLICY=PASSIVE unless set: with OpenMP's default spinning threads a
 second busy process on a 2-core machine slowed numba's step 20-fold (measured).
@@ -97,8 +102,12 @@ def _with_builder(sim, builder: str | None):
 
 def measure(dx: float, warmup: float, duration: float, dtype: str, numba: bool,
             builder: str | None = None, diffusion: str = "none",
-            wall_contact: str = "reflect") -> list[dict]:
-    scene = jaxslosh.load_scene(CONFIG, {"numerics.dx": dx, "numerics.dtype": dtype,
+            wall_contact: str = "reflect", kernel: str | None = None) -> list[dict]:
+    name, _, h_over_dx = (kernel or "").partition(":")
+    extra = {"numerics.kernel": name} if name else {}
+    if h_over_dx:
+        extra["numerics.h_over_dx"] = float(h_over_dx)
+    scene = jaxslosh.load_scene(CONFIG, {**extra, "numerics.dx": dx, "numerics.dtype": dtype,
                                          "numerics.wall_contact": wall_contact,
                                          "numerics.density_diffusion": diffusion,
                                          # the spray rule with the diffusion (its row sums
@@ -124,16 +133,18 @@ def measure(dx: float, warmup: float, duration: float, dtype: str, numba: bool,
     state, nbrs, steps, rebuilds = _advance(sim, chunk, inputs, state, nbrs,
                                             round(duration * per_second))
     wall = time.perf_counter() - t0
-    # Interacting pairs (r < 3h) of the fluid rows at the end of the window.
+    # Interacting pairs (r < the kernel's support) of the fluid rows at the end of the window.
     nf = system.n_fluid
     pos = system.all_positions(state.position)
     idx = nbrs.idx[:nf]
     valid = idx < pos.shape[0]
     dr = pos[:nf, None, :] - pos[jnp.where(valid, idx, 0)]
-    pairs = int(jnp.sum(valid & (jnp.sum(dr * dr, -1) < (3 * scene.smoothing_length) ** 2)))
+    pairs = int(jnp.sum(valid & (jnp.sum(dr * dr, -1) < scene.kernel_support ** 2)))
     n = system.n_fluid + system.n_wall
     steps_10 = 10.0 / system.dt
     common = dict(neighbors=system.neighbors.builder, density_diffusion=diffusion,
+                  kernel=scene.numerics.kernel, h_over_dx=scene.numerics.h_over_dx,
+                  pairs_per_fluid_particle=pairs / system.n_fluid, dt=system.dt,
                   wall_contact=wall_contact, dx=dx,
                   dtype=dtype, particles=n,
                   fluid=system.n_fluid, wall=system.n_wall, steps=steps,
@@ -184,14 +195,20 @@ def main() -> None:
     p.add_argument("--wall-contact", nargs="+", default=["reflect"], choices=["reflect", "none"],
                    help="numerics.wall_contact of the step (default reflect, the scene "
                         "default; numba runs with the first)")
+    p.add_argument("--kernel", nargs="+", default=[None], metavar="NAME[:H_OVER_DX]",
+                   help="numerics.kernel (and h_over_dx) of the step, e.g. gaussian_c1 "
+                        "wendland_c2:1.5 (default: the scene's; numba runs with the default "
+                        "only, its kernel being the default's)")
     p.add_argument("--json", help="also write all rows to this JSON file")
     args = p.parse_args()
     report((r for dx in args.dx for form in args.density_diffusion
             for c, contact in enumerate(args.wall_contact)
             for k, builder in enumerate(args.neighbors)
+            for kernel in args.kernel
             for r in measure(dx, args.warmup, args.duration, args.dtype,
-                             not args.no_numba and k == 0 and c == 0 and form == "none",
-                             builder, form, contact)),
+                             not args.no_numba and k == 0 and c == 0 and form == "none"
+                             and kernel is None,
+                             builder, form, contact, kernel)),
            args.json)
 
 

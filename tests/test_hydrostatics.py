@@ -9,15 +9,20 @@ import jaxslosh
 from helpers import make_scene
 from jaxslosh.scene import natural_frequency
 
+# The Wendland C2 kernel at h / dx = 1.5 (numerics.kernel, support 2h) with the defaults.
+WENDLAND = {"kernel": "wendland_c2", "h_over_dx": 1.5}
 
-@pytest.fixture(scope="module", params=["none", "fourtakas", "antuono"])
+
+@pytest.fixture(scope="module", params=["none", "fourtakas", "antuono", "antuono+wendland_c2"])
 def still_water(tmp_path_factory, request):
     # 0.8 m x 0.3 m of water at dx = 0.025 (384 particles), 2 s: about 4600 steps; without
     # and with (hydrostatically consistent) density diffusion; "antuono" with the spray rule,
-    # as the defaults are.
+    # as the defaults are, with the default kernel and with the Wendland C2.
+    diffusion, _, kernel = request.param.partition("+")
     scene = make_scene(sensors={"positions": [[0.4, 0.0]]},
-                       numerics={"density_diffusion": request.param,
-                                 "spray_ambient": request.param == "antuono"},
+                       numerics={"density_diffusion": diffusion,
+                                 "spray_ambient": diffusion == "antuono",
+                                 **(WENDLAND if kernel else {})},
                        run={"duration": 2.0, "output_interval": 0.05, "snapshot_interval": 1.0})
     out = tmp_path_factory.mktemp("still")
     return scene, jaxslosh.run(scene, out=out, progress=False, plot=False)
@@ -65,13 +70,17 @@ def test_mass_and_volume_are_kept(still_water):
     assert 0.0 < init.mass.sum() / expected - 1.0 < 0.01
 
 
-def test_free_sloshing_period_matches_linear_theory(tmp_path):
+@pytest.mark.parametrize("kernel", ["gaussian_c1", "wendland_c2"])
+def test_free_sloshing_period_matches_linear_theory(tmp_path, kernel):
     # Mode-1 standing wave of amplitude 5 mm (k a = 0.016: linear) in a 1 m tank, d = 0.5 m,
     # dx = 0.025 (800 particles), 3.6 s ~ 3 periods. The period is the mean spacing of the
     # up-crossings of the probe signal at x = 0.05 m, interpolated linearly between samples.
+    # With the default kernel and with the Wendland C2 at h / dx = 1.5 (measured: the period
+    # 0.5 % and 1.3 % short; the Wendland's mode 1 is 1-2 % fast at every dx, docs/models.md).
     scene = make_scene(tank={"length": 1.0, "height": 0.8}, fluid={"depth": 0.5},
                        initial={"surface_mode": 1, "surface_amplitude": 0.005},
-                       numerics={"dtype": "float32"},
+                       numerics={"dtype": "float32",
+                                 **(WENDLAND if kernel == "wendland_c2" else {})},
                        run={"duration": 3.6, "output_interval": 0.01})
     res = jaxslosh.run(scene, out=tmp_path, progress=False, plot=False)
     t, e = res.probe_time, res.elevation[:, 0] - res.elevation[:, 0].mean()

@@ -13,8 +13,8 @@ from jaxslosh.sph.integrate import make_system
 from jaxslosh.sph.neighbors import BUILDERS, default_builder
 
 
-def _system(builder):
-    system = make_system(make_scene())
+def _system(builder, **numerics):
+    system = make_system(make_scene(numerics=numerics) if numerics else make_scene())
     return dataclasses.replace(system,
                                neighbors=dataclasses.replace(system.neighbors, builder=builder))
 
@@ -36,9 +36,14 @@ def _brute_pairs(pos, cutoff):
     return set(zip(i.tolist(), j.tolist(), strict=True))
 
 
+WENDLAND = {"kernel": "wendland_c2", "h_over_dx": 1.3}   # support 2h: a list radius of 2.95 dx
+
+
+@pytest.mark.parametrize("kernel", ["gaussian_c1", "wendland_c2"])
 @pytest.mark.parametrize("builder", BUILDERS)
-def test_neighbor_list_contains_every_interacting_pair(builder):
-    system = _system(builder)
+def test_neighbor_list_contains_every_interacting_pair(builder, kernel):
+    system = _system(builder, **(WENDLAND if kernel == "wendland_c2" else {}))
+    assert system.neighbors.cutoff == pytest.approx(system.scene.kernel_support)
     ns = system.neighbors
     pos = system.all_positions(system.initial_position)
     n = pos.shape[0]
@@ -72,6 +77,39 @@ def test_neighbor_list_contains_every_interacting_pair(builder):
     listed3 = _pairs_from_list(nbrs3.idx, n)
     assert _brute_pairs(pos3, ns.cutoff) <= listed3
     assert listed3 <= _brute_pairs(pos3, ns.cutoff + ns.skin + 1e-12)
+
+
+@pytest.mark.parametrize("builder", BUILDERS)
+def test_a_new_list_has_room_for_a_disordered_liquid(builder):
+    # The lattice's densest row at list radius R = 2.95 dx (the Wendland at h / dx = 1.3) sits
+    # just inside a shell of neighbours at 3 dx; the liquid's first disorder brings them in.
+    # 1.1 x the lattice's count overflows at once; the floor 1.15 pi R^2 / (sx sz) does not.
+    import math
+
+    from jaxslosh.sph.neighbors import DISORDERED_SHARE
+
+    system = _system(builder, **WENDLAND)
+    ns = system.neighbors
+    sx, sz = system.spacing
+    radius = ns.cutoff + ns.skin
+    floor = math.ceil(DISORDERED_SHARE * math.pi * radius**2 / (sx * sz))
+    pos = system.all_positions(system.initial_position)
+    nbrs = ns.allocate(pos)
+    assert nbrs.max_occupancy >= floor
+    rng = np.random.default_rng(3)
+    jitter = jnp.asarray(rng.uniform(-0.25, 0.25, (system.n_fluid, 2)) * np.array([sx, sz]))
+    moved = system.all_positions(system.initial_position + jitter)
+    rebuilt, did = jax.jit(ns.update)(moved, nbrs)
+    assert bool(did) and not bool(rebuilt.did_buffer_overflow)
+    lattice_sized = ns.allocate(pos, capacity=int(1.1 * _densest(ns, pos)), exact=True)
+    assert bool(jax.jit(ns.update)(moved, lattice_sized)[0].did_buffer_overflow)
+
+
+def _densest(ns, pos):
+    """The lattice's densest row within the list radius (brute force)."""
+    pos = np.asarray(pos)
+    d2 = np.sum((pos[:, None] - pos[None]) ** 2, axis=-1)
+    return int(np.max(np.sum(d2 < (ns.cutoff + ns.skin) ** 2, axis=1) - 1))
 
 
 @pytest.mark.parametrize("builder", BUILDERS)

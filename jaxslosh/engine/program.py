@@ -215,7 +215,7 @@ class Simulation:
         wetted = None
         if self.scene.sensors.partial_wetting:   # the wetted share (sensors.partial_wetting)
             wetted = wetted_wall_weight(sys.spacing, inputs.params.h,
-                                        3.0 * self.scene.smoothing_length + max(sys.spacing),
+                                        self.scene.kernel_support + max(sys.spacing),
                                         inputs.params.kernel)
         read = sensor_readings(points, inputs.motion, sys.time_of(state.step), state.position,
                                state.density, p, inputs.params.h, wetted, inputs.params.kernel)

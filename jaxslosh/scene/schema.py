@@ -265,12 +265,15 @@ class Numerics:
     """Discretisation of the weakly-compressible SPH scheme."""
 
     dx: float = _f("float", doc="initial particle spacing", unit="m", lo=0, lo_open=True)
-    h_over_dx: float = _f("float", 1.3, doc="smoothing length h / dx (kernel support 3h)",
+    h_over_dx: float = _f("float", 1.3, doc="smoothing length h / dx (kernel support 3h, "
+                          "wendland_c2 2h)",
                           lo=0.9, hi=2.5)
     kernel: str = _f("str", "gaussian_c1", doc="the Gaussian of eq. (10) truncated at 3h with "
                      "W and its gradient zero at the cut (gaussian_c1), or eq. (10) as printed, "
-                     "whose gradient jumps there (gaussian: the releases before 2026-12-20; "
-                     "jaxslosh.sph.kernels)", choices=("gaussian_c1", "gaussian"))
+                     "whose gradient jumps there (gaussian: the releases before 2026-12-20), "
+                     "or the Wendland C2 with support 2h (wendland_c2: about 0.6 of the pairs "
+                     "at h / dx = 1.5; jaxslosh.sph.kernels)",
+                     choices=("gaussian_c1", "gaussian", "wendland_c2"))
     sound_speed: float | None = _f("float", None, doc="artificial sound speed c0 "
                                    "(or give mach)", unit="m/s", lo=0, lo_open=True)
     mach: float | None = _f("float", None, doc="U / c0, U = max(sqrt(g d), sqrt(2 g s)) with s "
@@ -318,7 +321,8 @@ class Numerics:
                     choices=("float32", "float64"))
     skin: float = _f("float", 0.35, doc="neighbour-list skin in units of dx", lo=0, hi=3,
                      lo_open=True)
-    wall_layers: int = _f("int", 0, doc="layers of wall particles (0 = enough to cover 3h)",
+    wall_layers: int = _f("int", 0, doc="layers of wall particles (0 = enough to cover the "
+                          "kernel support)",
                           lo=0, hi=12)
     settle: float = _f("float", 0.0, doc="relax the initial particles at rest for this long "
                        "(drag 2.5 omega_1) before t = 0: removes the start-up waves of the "
@@ -612,10 +616,20 @@ class Scene:
 
     @property
     def wall_layers(self) -> int:
-        """Wall particle layers: enough to cover the kernel support 3h (PHYSICS_NOTES s.1)."""
+        """Wall particle layers: enough to cover the kernel support (3h for the Gaussians,
+        PHYSICS_NOTES s.1; 2h for the Wendland C2)."""
         if self.numerics.wall_layers:
             return self.numerics.wall_layers
-        return int(math.ceil(3.0 * self.numerics.h_over_dx - 1e-9))
+        from jaxslosh.sph.kernels import support
+
+        return int(math.ceil(support(self.numerics.kernel) * self.numerics.h_over_dx - 1e-9))
+
+    @property
+    def kernel_support(self) -> float:
+        """The kernel's support radius (m): jaxslosh.sph.kernels.support(kernel) h."""
+        from jaxslosh.sph.kernels import support
+
+        return support(self.numerics.kernel) * self.smoothing_length
 
     @property
     def pitch_center(self) -> tuple[float, float]:

@@ -592,7 +592,8 @@ def make_system(scene: Scene, energy_budget: bool | None = None) -> SPHSystem:
                                                                           layers_width)
     upper = np.array([tank.length + layers_width, top])
     search = make_neighbor_search(lower, upper, scene.smoothing_length,
-                                  scene.numerics.skin * scene.numerics.dx)
+                                  scene.numerics.skin * scene.numerics.dx,
+                                  kernel=scene.numerics.kernel, spacing=fluid.spacing)
     arr = lambda v: jnp.asarray(v, dtype)  # noqa: E731
     return SPHSystem(
         scene=scene, motion=make_motion(scene, dtype=dtype), params=params, dtype=dtype, dt=dt,

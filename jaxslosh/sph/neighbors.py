@@ -32,6 +32,7 @@ from __future__ import annotations
 import concurrent.futures
 import dataclasses
 import functools
+import math
 import os
 from dataclasses import dataclass
 
@@ -40,7 +41,11 @@ import jax.numpy as jnp
 import numpy as np
 from jax_md import partition, space
 
-from jaxslosh.sph.kernels import SUPPORT
+from jaxslosh.sph.kernels import support
+
+# A new list's slots: at least this many times the mean count pi R^2 / (sx sz) of a
+# disordered liquid within the list radius R (make_neighbor_search).
+DISORDERED_SHARE = 1.15
 
 __all__ = ["NeighborSearch", "make_neighbor_search", "BUILDERS", "default_builder"]
 
@@ -180,20 +185,23 @@ class NeighborSearch:
     rebuild_fns: partition.NeighborListFns   # jax-md, same list radius, rebuilds always
     offset: np.ndarray        # (2,) m, added to tank coordinates
     box: np.ndarray           # (2,) m, size of the search domain
-    cutoff: float             # interaction radius 3h (m)
+    cutoff: float             # interaction radius: the kernel's support, 3h or 2h (m)
     skin: float               # m
     builder: str = "cells"    # "cells" (host cell list) or "jax-md"
     grid: CellGrid | None = None
     capacity_multiplier: float = 1.1
+    min_capacity: int = 0     # slots a new list gets at least (make_neighbor_search)
 
     # ---------------------------------------------------------------- one case
     def allocate(self, positions, capacity: int | None = None, exact: bool = False):
         """A new list for ``positions`` (N, 2), host-side.
 
-        By default it is sized at 1.1 x the current densest row; ``capacity`` raises that to
-        at least ``capacity`` slots per particle, or with ``exact=True`` sets it to exactly
-        ``capacity`` (which may overflow at once: used to test the recovery).
+        By default it is sized at 1.1 x the current densest row, and at least
+        ``min_capacity``; ``capacity`` raises that to at least ``capacity`` slots per
+        particle, or with ``exact=True`` sets it to exactly ``capacity`` (which may overflow
+        at once: used to test the recovery).
         """
+        capacity = self._floor(capacity, exact)
         q = positions + self.offset
         if self.builder == "cells":
             densest = int(host_neighbor_list(np.asarray(q), self.grid, 0)[1])
@@ -242,6 +250,7 @@ class NeighborSearch:
         (that of the most crowded case, or at least ``capacity``; exactly ``capacity`` with
         ``exact=True``, which may overflow: used to test the recovery) so that the batch is
         one pytree. Host-side (not jittable), like :meth:`allocate`."""
+        capacity = self._floor(capacity, exact)
         q = np.asarray(positions) + self.offset
         if self.builder == "cells":
             densest = int(np.max(host_neighbor_list(q, self.grid, 0)[1]))
@@ -263,6 +272,12 @@ class NeighborSearch:
         return jnp.all((q >= 0.0) & (q < self.box), axis=-1)
 
     # ---------------------------------------------------------------- the host builder
+    def _floor(self, capacity: int | None, exact: bool) -> int | None:
+        """``capacity`` raised to ``min_capacity`` (unless exact)."""
+        if exact or not self.min_capacity:
+            return capacity
+        return max(capacity or 0, self.min_capacity)
+
     def _new_list(self, q, densest: int, capacity: int | None, exact: bool):
         """A host-built list at q (N, 2) with jax-md's sizing rule (capacity_multiplier x the
         densest row, at least / exactly ``capacity``)."""
@@ -292,11 +307,21 @@ class NeighborSearch:
 
 def make_neighbor_search(lower: np.ndarray, upper: np.ndarray, h: float, skin: float,
                          capacity_multiplier: float = 1.1,
-                         builder: str | None = None) -> NeighborSearch:
-    """Neighbour search for particles within the box [lower, upper] (tank coordinates, m).
-    ``builder``: "cells" or "jax-md" (default: :func:`default_builder`)."""
+                         builder: str | None = None,
+                         kernel: str = "gaussian_c1",
+                         spacing: tuple[float, float] | None = None) -> NeighborSearch:
+    """Neighbour search for particles within the box [lower, upper] (tank coordinates, m),
+    pairs within the support of ``kernel`` (:func:`jaxslosh.sph.kernels.support` h) + skin.
+    ``builder``: "cells" or "jax-md" (default: :func:`default_builder`).
+
+    Given the particles' ``spacing`` (sx, sz) in m, a new list has at least
+    DISORDERED_SHARE pi R^2 / (sx sz) slots, R the list radius: the lattice's densest row
+    sits just inside a shell of neighbours (at R = 2.95 dx, 24 within R and 12 more between
+    R and 3.16 dx), which the first steps' disorder brings in, so 1.1 x the lattice's count
+    overflowed at the first chunk (a second compilation) where R is a few spacings (the
+    Wendland kernel's 2h); pi R^2 / (sx sz) is the mean count of a disordered liquid."""
     builder = default_builder() if builder is None else _checked_builder("builder", builder)
-    cutoff = SUPPORT * h
+    cutoff = support(kernel) * h
     margin = cutoff + skin
     offset = -np.asarray(lower, float) + margin
     box = np.asarray(upper, float) - np.asarray(lower, float) + 2 * margin
@@ -316,6 +341,8 @@ def make_neighbor_search(lower: np.ndarray, upper: np.ndarray, h: float, skin: f
     grid = CellGrid(shape=shape, size=tuple(float(b / s) for b, s in zip(box, shape,
                                                                          strict=True)),
                     radius=radius)
+    floor = 0 if spacing is None else int(math.ceil(
+        DISORDERED_SHARE * math.pi * radius**2 / (spacing[0] * spacing[1])))
     return NeighborSearch(fns=fns, rebuild_fns=rebuild_fns, offset=offset, box=box,
                           cutoff=cutoff, skin=skin, builder=builder, grid=grid,
-                          capacity_multiplier=capacity_multiplier)
+                          capacity_multiplier=capacity_multiplier, min_capacity=floor)

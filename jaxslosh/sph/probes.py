@@ -34,7 +34,7 @@ import numpy as np
 
 from jaxslosh.motion import body_force
 from jaxslosh.sph.boundaries import sensor_pressure
-from jaxslosh.sph.kernels import SUPPORT, kernel_from_r2
+from jaxslosh.sph.kernels import kernel_from_r2, support
 
 __all__ = ["ProbeGeometry", "make_probes", "probe_elevation", "sensor_readings", "face_nodes",
            "FACE_NODES", "centre_of_mass"]
@@ -62,7 +62,8 @@ def _kernel_inside(xp: float, z: np.ndarray, h: float, length: float, top: float
                    kernel: str) -> np.ndarray:
     """int over the tank [0, l] x [0, top] of W(r_k - r') dr' for points (xp, z_k)."""
     n = 121
-    s = np.linspace(-SUPPORT * h, SUPPORT * h, n)
+    reach = support(kernel) * h
+    s = np.linspace(-reach, reach, n)
     ds = s[1] - s[0]
     wts = np.full(n, ds)
     wts[0] = wts[-1] = 0.5 * ds  # trapezoid
