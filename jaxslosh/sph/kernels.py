@@ -83,7 +83,7 @@ def kernel_from_r2(r2, h, kind: str = "gaussian_c1"):
     q2 = r2 / (h * h)
     inside = q2 < support(kind) ** 2
     if kind == "wendland_c2":
-        u = _half_q(jnp.where(inside, q2, 0.0))
+        u = _half_q(q2)
         one_minus = 1.0 - u
         w = (one_minus * one_minus) ** 2 * (4.0 * u + 1.0) * (_NORM[kind] / (h * h))
         return jnp.where(inside, w, 0.0)
@@ -102,7 +102,7 @@ def kernel_gradient_factor(r2, h, kind: str = "gaussian_c1"):
     q2 = r2 / (h * h)
     inside = q2 < support(kind) ** 2
     if kind == "wendland_c2":
-        one_minus = 1.0 - _half_q(jnp.where(inside, q2, 0.0))
+        one_minus = 1.0 - _half_q(q2)
         # dW/dr / r = (7 / (4 pi h^2)) (-5 q / h) (1 - q/2)^3 / (q h)
         return jnp.where(inside, -5.0 * one_minus * one_minus * one_minus
                          * (_NORM[kind] / h**4), 0.0)
