@@ -239,10 +239,51 @@ def decay(dx: float, variant: str, out: Path) -> dict:
     def model(p):
         return p[0] * np.exp(-p[2] * p[1] * t) * np.cos(p[1] * t + p[3]) + p[4]
 
-    fit = least_squares(lambda p: model(p) - e, [0.01, scene.omega1, 0.0, 0.0, 0.0])
-    return dict(case="decay", variant=variant, dx=dx,
-                omega_error=float(fit.x[1] / scene.omega1 - 1), xi=float(fit.x[2]),
-                fit_rms_mm=float(np.std(fit.fun) * 1e3))
+    fit = least_squares(lambda p: model(p) - e, [scene.initial.surface_amplitude,
+                                                  scene.omega1, 0.0, 0.0, 0.0])
+    row = dict(case="decay", variant=variant, dx=dx,
+               omega_error=float(fit.x[1] / scene.omega1 - 1), xi=float(fit.x[2]),
+               fit_rms_mm=float(np.std(fit.fun) * 1e3))
+    if res.centre_of_mass is not None:
+        row["centre_of_mass"] = decay_windows(t, res.centre_of_mass[:, 0], scene.omega1)
+    if "potential" in res.energy:
+        # How far the liquid's potential and compression energies (J per m of breadth) move
+        # from their initial values: mode 1's own energy is 1/4 rho g a^2 l (0.42 J/m at
+        # 10 mm here); a drift beyond it is the particles settling or rearranging.
+        te = res.energy.get("time", t)
+        at = [float(s) for s in (1.0, 2.0, 5.0, 10.0) if s <= te[-1] + 1e-9]
+        k = [int(np.argmin(np.abs(te - s))) for s in at]
+        row["energy_change"] = dict(
+            time_s=at, mode1_energy=0.25 * scene.fluid.density * scene.fluid.gravity
+            * scene.initial.surface_amplitude**2 * scene.tank.length,
+            **{name: [float(res.energy[name][i] - res.energy[name][0]) for i in k]
+               for name in ("potential", "compression") if name in res.energy})
+    return row
+
+
+def decay_windows(t, x, omega1: float,
+                  windows=((0.0, 10.0), (0.0, 3.4), (3.3, 6.7), (6.6, 10.0))) -> list[dict]:
+    """The free decay of the liquid's centre of mass x_c(t) (m; mode 1 weighed by every
+    particle, no probe) fitted a exp(-xi omega (t - t0)) cos(omega (t - t0) + phi) + c over
+    each window [t0, t1] (s): where the frequency error and the damping change during the
+    run, the windows show it (a fixed discretisation error does not change)."""
+    out = []
+    for t0, t1 in windows:
+        sel = (t >= t0) & (t <= t1 + 1e-9)
+        ts, xs = t[sel] - t0, x[sel]
+        if len(ts) < 20:
+            continue
+
+        def model(p, ts=ts):
+            return p[0] * np.exp(-p[2] * p[1] * ts) * np.cos(p[1] * ts + p[3]) + p[4]
+
+        start = [0.5 * (xs.max() - xs.min()), omega1, 0.0, 0.0, xs.mean()]
+        fit = min((least_squares(lambda p, xs=xs, model=model: model(p) - xs,
+                                 [*start[:3], phase, start[4]]) for phase in (0.0, 1.5, 3.0, 4.5)),
+                  key=lambda f: f.cost)
+        out.append(dict(window_s=[t0, t1], omega_error=float(fit.x[1] / omega1 - 1),
+                        xi=float(fit.x[2]), amplitude_mm=float(abs(fit.x[0]) * 1e3)))
+    return out
 
 
 def imbalance(dx: float, extra: dict | None = None) -> dict:

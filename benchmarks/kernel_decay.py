@@ -7,9 +7,16 @@ cos(pi x / l), no motion, 10 s from the lattice, fitted a exp(-xi omega t) cos(o
 Cases: the default Gaussian (C1, h / dx = 1.3) and the Wendland C2 at h / dx = 1.5 and 2.0,
 with today's dissipation (the Antuono diffusion, alpha = 0.01, the walls' friction), and
 inviscid (no diffusion, alpha = 0, wall_viscosity = 0: linear theory's mode 1 is undamped
-and omega_1 is exact), for the Gaussian also at h / dx = 1.0. One JSON line per row.
+and omega_1 is exact), for the Gaussian also at h / dx = 1.0. Each decay row also carries
+the fit of the liquid's centre of mass x_c per window of the run (``centre_of_mass``: the
+whole 10 s and its thirds), which needs no probe and shows whether the frequency error is
+there from the start or grows. ``--set KEY=VALUE`` (repeatable) changes the scene of every
+case (another tank: ``tank.length``, ``fluid.depth``, ``tank.height``; another amplitude:
+``initial.surface_amplitude``); the rows then carry the overrides (``set``). One JSON line
+per row.
 
-    python benchmarks/kernel_decay.py [--dx 0.04] [--json docs/kernel_decay.json]
+    python benchmarks/kernel_decay.py [--dx 0.04] [--cases ...] [--set KEY=VALUE ...]
+        [--no-imbalance] [--json docs/kernel_decay.json]
 """
 
 from __future__ import annotations
@@ -18,6 +25,8 @@ import argparse
 import sys
 import tempfile
 from pathlib import Path
+
+from jaxslosh.scene import parse_override
 
 sys.path.insert(0, str(Path(__file__).parent))
 import convergence  # noqa: E402  (benchmarks/convergence.py)
@@ -40,15 +49,26 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dx", type=float, default=0.04)
     ap.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="scene override for every case (repeatable)")
+    ap.add_argument("--no-imbalance", action="store_true",
+                    help="skip the lattice's initial imbalance rows")
     ap.add_argument("--json")
     args = ap.parse_args(argv)
+    extra = dict(parse_override(o) for o in args.set)
+    if "fluid.depth" in extra and not any(k.startswith("sensors.") for k in extra):
+        # the scene's wall sensor sits at z = 0.3 m: keep it under water in a shallower tank
+        extra["sensors.positions"] = [[0.0, 0.5 * float(extra["fluid.depth"])]]
     out = Path(tempfile.mkdtemp(prefix="kernel-decay-"))
 
     def rows():
         for name in args.cases:
-            convergence.VARIANTS[name] = CASES[name]
-            yield {**convergence.imbalance(args.dx, CASES[name]), "variant": name}
-            yield convergence.decay(args.dx, name, out)
+            convergence.VARIANTS[name] = {**CASES[name], **extra}
+            tag = {"set": args.set} if args.set else {}
+            if not args.no_imbalance:
+                yield {**convergence.imbalance(args.dx, convergence.VARIANTS[name]),
+                       "variant": name, **tag}
+            yield {**convergence.decay(args.dx, name, out), **tag}
 
     report(rows(), args.json)
 

@@ -1,6 +1,7 @@
 """The analysis of benchmarks/convergence.py (frequency bands, the surface's modes, windowed
-lag and amplitude) on synthetic series with known answers: the figures of docs/models.md's
-mode-by-mode study rest on them."""
+lag and amplitude, the windowed free-decay fit) on synthetic series with known answers: the
+figures of docs/models.md's mode-by-mode study and of its Wendland section rest on them; and
+benchmarks/mode_stiffness.py's static check of mode 1 on the lattice."""
 
 import math
 import sys
@@ -9,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
-from convergence import band_rms, mode_fit, mode_projection, window_fit  # noqa: E402
+from convergence import band_rms, decay_windows, mode_fit, mode_projection, window_fit  # noqa: E402
 
 OMEGA1 = 3.767
 T = np.arange(0, 6.0, 0.01)
@@ -51,3 +52,43 @@ def test_window_fit_and_mode_fit_recover_a_known_lag_and_amplitude():
     assert math.isclose(fit["forced_mm"], 1.0, rel_tol=1e-6)
     assert math.isclose(fit["free_mm"], 1.0, rel_tol=1e-6)
     assert abs(fit["free_omega_error"]) < 1e-6 and abs(fit["free_xi"]) < 1e-6
+
+
+def test_decay_windows_follow_a_frequency_and_damping_that_change_during_the_run():
+    # x_c of a decay whose frequency and damping step up at t = 5 s (the phase and amplitude
+    # continuous there): each window's fit recovers its own half, the whole run a mean.
+    t = np.arange(0.0, 10.0, 0.01)
+    w1, w2, xi1, xi2 = OMEGA1 * 1.01, OMEGA1 * 1.03, 0.005, 0.02
+    first = t < 5.0
+    amp_5, phase_5 = 4e-3 * math.exp(-xi1 * w1 * 5.0), w1 * 5.0
+    x = np.where(first, 4e-3 * np.exp(-xi1 * w1 * t) * np.cos(w1 * t),
+                 amp_5 * np.exp(-xi2 * w2 * (t - 5.0)) * np.cos(phase_5 + w2 * (t - 5.0)))
+    x = x + 0.3                                       # the centre of mass is not at zero
+    rows = decay_windows(t, x, OMEGA1, windows=((0.0, 4.99), (5.0, 9.99), (0.0, 9.99)))
+    assert [r["window_s"] for r in rows] == [[0.0, 4.99], [5.0, 9.99], [0.0, 9.99]]
+    assert math.isclose(rows[0]["omega_error"], 0.01, abs_tol=1e-6)
+    assert math.isclose(rows[0]["xi"], xi1, abs_tol=1e-6)
+    assert math.isclose(rows[0]["amplitude_mm"], 4.0, rel_tol=1e-5)
+    assert math.isclose(rows[1]["omega_error"], 0.03, abs_tol=1e-6)
+    assert math.isclose(rows[1]["xi"], xi2, abs_tol=1e-6)
+    assert 0.01 < rows[2]["omega_error"] < 0.03
+
+
+def test_mode_1_on_the_lattice_has_linear_theorys_stiffness_within_1_percent_converging():
+    # benchmarks/mode_stiffness.py: eq. (8) on the lattice displaced by mode 1 with linear
+    # theory's pressure gives (omega_SPH / omega_1)^2 = 1 up to the discretisation's error,
+    # which falls under refinement for the default Gaussian (dx 0.04: -0.66 %, dx 0.02:
+    # -0.10 % in omega; docs/models.md). A sign error in the pressure term or the mode shape
+    # gives R near -1 or 0; a wrong omega_1 a few per cent.
+    from mode_stiffness import CONFIG, stiffness
+
+    import jaxslosh
+    from jaxslosh.runtime import float64
+
+    with float64():
+        coarse, fine = (stiffness(jaxslosh.load_scene(CONFIG, {"numerics.dx": dx}), 1e-4,
+                                  "eq17") for dx in (0.04, 0.02))
+    assert -0.01 < coarse["omega_error"] < -0.003
+    assert abs(fine["omega_error"]) < 0.3 * abs(coarse["omega_error"])
+    for r in (coarse, fine):   # the parts add up to the whole
+        assert math.isclose(r["bulk"] + r["near_walls"] + r["top"], r["R"], rel_tol=1e-9)
