@@ -64,7 +64,7 @@ CONFIG = Path(__file__).parents[1] / "configs" / "small_amplitude.toml"
 CASES = {"gaussian_c1_h1.3": ("gaussian_c1", 1.3), "gaussian_c1_h1.0": ("gaussian_c1", 1.0),
          "wendland_c2_h1.5": ("wendland_c2", 1.5), "wendland_c2_h1.3": ("wendland_c2", 1.3),
          "wendland_c2_h2.0": ("wendland_c2", 2.0)}
-GAMMA = 7.0
+GAMMA = 7.0   # the Tait exponent of eq. (16), as jaxslosh.sph.forces has it
 
 
 def stiffness(scene, eps: float, walls: str, positions=None, wall_refinement: int = 1,
@@ -127,8 +127,8 @@ def stiffness(scene, eps: float, walls: str, positions=None, wall_refinement: in
                 p_w[b] = max(float((w * carried).sum() / w.sum()), 0.0) if w.sum() > 0 else 0.0
         p = np.concatenate([p_f, p_w])
         rho = rho0 * (1.0 + p / tait_b) ** (1.0 / GAMMA)
-        m = np.concatenate([mass, np.zeros(len(xw))])    # wall masses: as the fluid's (below)
-        m[nf:] = rho[nf:] * wall_volume
+        # a wall particle's mass is rho_w V_w, as in the scheme (SPHSystem.acceleration)
+        m = np.concatenate([mass, rho[nf:] * wall_volume])
         x = np.concatenate([pos, xw])
         dr = x[i] - x[j]
         factor = np.asarray(kernels.kernel_gradient_factor((dr**2).sum(-1), h, kind))
