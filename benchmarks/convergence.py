@@ -236,11 +236,8 @@ def decay(dx: float, variant: str, out: Path) -> dict:
     res, _ = _run(scene, out / f"decay_{variant}_{dx}")
     t, e = res.probe_time, res.elevation[:, 0]
 
-    def model(p):
-        return p[0] * np.exp(-p[2] * p[1] * t) * np.cos(p[1] * t + p[3]) + p[4]
-
-    fit = least_squares(lambda p: model(p) - e, [scene.initial.surface_amplitude,
-                                                  scene.omega1, 0.0, 0.0, 0.0])
+    fit = least_squares(lambda p: damped_cosine(p, t) - e, [scene.initial.surface_amplitude,
+                                                            scene.omega1, 0.0, 0.0, 0.0])
     row = dict(case="decay", variant=variant, dx=dx,
                omega_error=float(fit.x[1] / scene.omega1 - 1), xi=float(fit.x[2]),
                fit_rms_mm=float(np.std(fit.fun) * 1e3))
@@ -261,6 +258,12 @@ def decay(dx: float, variant: str, out: Path) -> dict:
     return row
 
 
+def damped_cosine(p, t):
+    """a exp(-xi omega t) cos(omega t + phi) + c for p = (a, omega, xi, phi, c): the free
+    decay both fits of :func:`decay` take."""
+    return p[0] * np.exp(-p[2] * p[1] * t) * np.cos(p[1] * t + p[3]) + p[4]
+
+
 def decay_windows(t, x, omega1: float,
                   windows=((0.0, 10.0), (0.0, 3.4), (3.3, 6.7), (6.6, 10.0))) -> list[dict]:
     """The free decay of the liquid's centre of mass x_c(t) (m; mode 1 weighed by every
@@ -273,12 +276,8 @@ def decay_windows(t, x, omega1: float,
         ts, xs = t[sel] - t0, x[sel]
         if len(ts) < 20:
             continue
-
-        def model(p, ts=ts):
-            return p[0] * np.exp(-p[2] * p[1] * ts) * np.cos(p[1] * ts + p[3]) + p[4]
-
         start = [0.5 * (xs.max() - xs.min()), omega1, 0.0, 0.0, xs.mean()]
-        fit = min((least_squares(lambda p, xs=xs, model=model: model(p) - xs,
+        fit = min((least_squares(lambda p, ts=ts, xs=xs: damped_cosine(p, ts) - xs,
                                  [*start[:3], phase, start[4]]) for phase in (0.0, 1.5, 3.0, 4.5)),
                   key=lambda f: f.cost)
         out.append(dict(window_s=[t0, t1], omega_error=float(fit.x[1] / omega1 - 1),

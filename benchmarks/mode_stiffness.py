@@ -55,7 +55,8 @@ import jaxslosh
 from jaxslosh.runtime import float64
 from jaxslosh.scene import parse_override
 from jaxslosh.sph import kernels, particles
-from jaxslosh.sph.boundaries import wall_particles
+from jaxslosh.sph.boundaries import sensor_pressure, wall_particles
+from jaxslosh.sph.forces import SPHParams, density_from_pressure
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _report import report  # noqa: E402
@@ -64,7 +65,6 @@ CONFIG = Path(__file__).parents[1] / "configs" / "small_amplitude.toml"
 CASES = {"gaussian_c1_h1.3": ("gaussian_c1", 1.3), "gaussian_c1_h1.0": ("gaussian_c1", 1.0),
          "wendland_c2_h1.5": ("wendland_c2", 1.5), "wendland_c2_h1.3": ("wendland_c2", 1.3),
          "wendland_c2_h2.0": ("wendland_c2", 2.0)}
-GAMMA = 7.0   # the Tait exponent of eq. (16), as jaxslosh.sph.forces has it
 
 
 def stiffness(scene, eps: float, walls: str, positions=None, wall_refinement: int = 1,
@@ -90,11 +90,14 @@ def stiffness(scene, eps: float, walls: str, positions=None, wall_refinement: in
     wall_volume = sx * sz / wall_refinement**2
     nf = len(xf)
     l, d = scene.tank.length, scene.fluid.depth
-    rho0, g, c0 = scene.fluid.density, scene.fluid.gravity, scene.sound_speed
-    tait_b = rho0 * c0**2 / GAMMA
+    rho0, g = scene.fluid.density, scene.fluid.gravity
     k = math.pi / l
     omega2 = g * k * math.tanh(k * d)
     h, kind = scene.smoothing_length, scene.numerics.kernel
+    params = SPHParams(h=h, rho0=rho0, c0=scene.sound_speed, alpha=0.0, beta=0.0, kernel=kind)
+
+    def density(p):                                   # eq. (16) inverted
+        return np.asarray(density_from_pressure(p, params))
     reach = scene.kernel_support
     xi = np.stack([-np.sin(k * xf[:, 0]) * np.cosh(k * xf[:, 1]),
                    np.cos(k * xf[:, 0]) * np.sinh(k * xf[:, 1])], axis=-1) / math.sinh(k * d)
@@ -103,7 +106,12 @@ def stiffness(scene, eps: float, walls: str, positions=None, wall_refinement: in
     i = np.concatenate([pairs[:, 0], pairs[:, 1]])
     j = np.concatenate([pairs[:, 1], pairs[:, 0]])
     i, j = i[i < nf], j[i < nf]                          # fluid rows, fluid and wall neighbours
+    # Each wall particle's fluid neighbours, padded to (Nw, K) for eq. (17).
     wall_rows = cKDTree(xf).query_ball_point(xw, reach + 2.0 * eps)
+    width = max(1, max(len(r) for r in wall_rows))
+    wall_mask = np.array([[n < len(r) for n in range(width)] for r in wall_rows])
+    wall_j = np.array([list(r) + [0] * (width - len(r)) for r in wall_rows], dtype=int)
+    gravity = np.broadcast_to([0.0, -g], xw.shape)
 
     def field(x, e):
         return (rho0 * g * (d - x[:, 1]) + rho0 * omega2 * e * np.cos(k * x[:, 0])
@@ -115,18 +123,10 @@ def stiffness(scene, eps: float, walls: str, positions=None, wall_refinement: in
         if walls == "analytic":
             p_w = field(xw, e)
         else:                                 # eq. (17) with the body force (0, -g)
-            p_w = np.zeros(len(xw))
-            for b, rows in enumerate(wall_rows):
-                rows = np.asarray(rows, dtype=int)
-                if rows.size == 0:
-                    continue
-                r2 = ((xw[b] - pos[rows]) ** 2).sum(-1)
-                w = np.asarray(kernels.kernel_from_r2(r2, h, kind))
-                rho_f = rho0 * (1.0 + p_f[rows] / tait_b) ** (1.0 / GAMMA)
-                carried = p_f[rows] + rho_f * g * (pos[rows, 1] - xw[b, 1])
-                p_w[b] = max(float((w * carried).sum() / w.sum()), 0.0) if w.sum() > 0 else 0.0
+            p_w = np.asarray(sensor_pressure(xw, gravity, pos[wall_j], density(p_f)[wall_j],
+                                             p_f[wall_j], wall_mask, h, kernel=kind)[0])
         p = np.concatenate([p_f, p_w])
-        rho = rho0 * (1.0 + p / tait_b) ** (1.0 / GAMMA)
+        rho = density(p)
         # a wall particle's mass is rho_w V_w, as in the scheme (SPHSystem.acceleration)
         m = np.concatenate([mass, rho[nf:] * wall_volume])
         x = np.concatenate([pos, xw])
