@@ -26,7 +26,10 @@ stop with a message naming the field or the step, time and cause, never a silent
 - no artificial viscosity in a violent flow (alpha = 0, resonant 0.1 m surge at the coarsest
   allowed c0): the tensile-instability regime (negative pressures, particle pairing, noise
   that grows); stopped by whichever health check it trips first;
-- spray leaving the computational domain of an open tank with low walls.
+- a particle escaping through the ceiling of a closed tank with low walls, with the paper's
+  walls (numerics.wall_contact = "none": no contact turns it back). Spray thrown above an
+  open tank is not a failure (it falls back in): the same surge with an open tank runs
+  through.
 
 Writes OUT/failure_map.csv, OUT/failure_map.png and OUT/provoked.md.
 
@@ -190,9 +193,10 @@ PROVOKED = [
      lambda dx: {"numerics.alpha": 0.0, "numerics.sound_speed": 8.09, "surge.amplitude": 0.1,
                  "surge.frequency_ratio": 1.0, "numerics.cfl": 0.5,
                  "run.sound_speed_raises": 0}),
-    ("spray leaving the domain (open tank, 0.7 m walls, resonant 0.15 m surge)",
-     lambda dx: {"tank.ceiling": False, "tank.height": 0.7, "surge.amplitude": 0.15,
-                 "surge.frequency_ratio": 1.0}),
+    ("a particle through the ceiling (the paper's walls, no wall contact; closed tank, "
+     "0.7 m walls, resonant 0.15 m surge)",
+     lambda dx: {"tank.ceiling": True, "tank.height": 0.7, "surge.amplitude": 0.15,
+                 "surge.frequency_ratio": 1.0, "numerics.wall_contact": "none"}),
 ]
 
 

@@ -88,10 +88,19 @@ def enable_compilation_cache(folder: str) -> str:
     """Persistent compilation cache in a subfolder of ``folder`` per CPU model and feature set
     (a shared folder never serves code built for another CPU); returns that subfolder.
 
-    Measured in the previous release: a 10 s run at dx = 0.02 took 53.3 s, then 46.1 s; a 1 s
-    run at dx = 0.04 8.2 s, then 2.6 s. Off by default: jax 0.10 crashed (segfault) writing a
-    program sharded over two CPU devices to it. XLA's CPU loader logs a spurious
-    "machine feature +prefer-no-gather is not supported" error at every cache hit
+    What it saves depends on the neighbour builder. JAX writes no program that calls back to
+    the host to the cache (jax 0.10, ``jax/_src/compiler.py``: "callbacks" are not
+    serialisable), and on CPU the step calls the default ``cells`` builder through
+    ``jax.pure_callback`` (:mod:`jaxslosh.sph.neighbors`): there only the programs around the
+    step (the initial state, the modal tier, the calibration's optimiser) are cached, and a
+    repeated run compiles its step again (measured 2026-12-21 on the suite's killed-sweep and
+    coupled-study notebook tests: 96 and 94 s with the cache, 95 and 90 s without). With
+    ``JAXSLOSH_NEIGHBORS=jax-md`` (the accelerators' default) the step is cached too (the
+    previous release, before the host builder: a 10 s run at dx = 0.02 took 53.3 s, then
+    46.1 s; a 1 s run at dx = 0.04 8.2 s, then 2.6 s). Off by default: jax 0.10 crashed
+    (segfault) writing a program sharded over two CPU devices to it once (not reproduced on
+    2026-12-21: the two-device sweep test passed twice with the cache on). XLA's CPU loader
+    logs a spurious "machine feature +prefer-no-gather is not supported" error at every cache hit
     (openxla/xla#44565), so with the cache on and TF_CPP_MIN_LOG_LEVEL unset XLA's C++ log is
     limited to fatal messages (set before jaxlib loads: :mod:`jaxslosh` does it at import).
     """

@@ -199,3 +199,36 @@ def test_a_run_with_the_jax_md_builder_equals_the_cells_run(tmp_path, monkeypatc
     np.testing.assert_allclose(md.elevation, cells.elevation, rtol=0, atol=1e-12)
     np.testing.assert_allclose(md.pressure, cells.pressure, rtol=0, atol=1e-6)   # Pa
     assert np.max(np.abs(cells.elevation)) > 1e-3     # the tank has sloshed (not still water)
+
+
+@pytest.mark.parametrize("builder", BUILDERS)
+def test_particles_outside_the_domain_keep_the_list_complete(builder):
+    """Spray above an open tank's computational domain (jaxslosh.sph.neighbors): a pair of
+    droplets 0.4 R apart 1 m above it, one just over its top edge within R of one just under
+    it, and a pair 5 m up. Every pair within the cutoff is listed, before and after a rebuild
+    at moved positions: spray out of the domain is not a fault of the lists."""
+    system = _system(builder)
+    ns = system.neighbors
+    radius = ns.cutoff + ns.skin
+    top = float(ns.box[1] - ns.offset[1])           # the domain's top, tank frame (m)
+    pos = np.array(system.initial_position)
+    order = np.argsort(pos[:, 1], kind="stable")[-6:]     # six from the top row
+    pos[order] = [[0.3, top + 1.0], [0.3 + 0.4 * radius, top + 1.0],
+                  [0.5, top + 0.3 * radius], [0.5 + 0.2 * radius, top - 0.3 * radius],
+                  [0.6, top + 5.0], [0.6 + 0.5 * radius, top + 5.0 + 0.5 * radius]]
+    assert not bool(np.all(ns.inside(jnp.asarray(pos[order]))))
+    all_pos = system.all_positions(jnp.asarray(pos))
+    n = all_pos.shape[0]
+    nbrs = ns.allocate(all_pos)
+    listed = _pairs_from_list(nbrs.idx, n)
+    brute = _brute_pairs(all_pos, ns.cutoff)
+    assert brute <= listed
+    for a, b in ((0, 1), (2, 3), (4, 5)):          # the pairs outside are among them
+        assert (int(order[a]), int(order[b])) in brute
+    # the droplets fly on upwards by 2 skins: rebuilt, complete again
+    moved = pos.copy()
+    moved[order, 1] += 2.0 * ns.skin
+    all_moved = system.all_positions(jnp.asarray(moved))
+    nbrs2, rebuilt = jax.jit(ns.update)(all_moved, ns.allocate(all_pos, 2 * nbrs.idx.shape[1]))
+    assert bool(rebuilt) and not bool(nbrs2.did_buffer_overflow)
+    assert _brute_pairs(all_moved, ns.cutoff) <= _pairs_from_list(nbrs2.idx, n)

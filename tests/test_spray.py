@@ -32,7 +32,11 @@ def _with_droplet(system, rho_droplet):
     pos = np.array(system.initial_position)
     rho = np.array(system.initial_density)
     vel = np.zeros_like(pos)
-    top = np.argsort(pos[:, 1])[-4:]
+    # four top-row particles apart from each other and from the walls (not np.argsort's
+    # pick among the row's equal heights, which depends on the machine's sort: two adjacent
+    # at the wall leave the corner particle beside the gap too sparse itself)
+    row = np.flatnonzero(np.isclose(pos[:, 1], pos[:, 1].max()))
+    top = np.array([row[np.argmin(np.abs(pos[row, 0] - x))] for x in (0.2, 0.3, 0.4, 0.5)])
     dx = system.spacing[0]
     pos[top] = [[0.3, 0.5], [0.3 + dx, 0.5], [0.3 + 2 * dx, 0.5], [0.5, 0.6]]
     vel[top[:3], 0] = [-0.2, 0.0, 0.2]
@@ -134,3 +138,42 @@ def test_the_spray_rule_gives_back_only_what_it_added_and_only_to_a_refill():
     # given back; below rho0 nothing given back and the hold's 20 added
     np.testing.assert_allclose(np.asarray(held), [1000.0, 1000.0, 1030.0, 1020.0, 1000.0])
     np.testing.assert_allclose(np.asarray(left), [50.0, 20.0, 50.0, 0.0, 25.0])
+
+
+@pytest.mark.parametrize("ceiling", [False, True])
+def test_spray_thrown_above_an_open_tank_flies_and_is_not_lost(ceiling):
+    """A droplet thrown up out of the computational domain over an open tank (no neighbours:
+    the body force alone) follows the ballistic path z0 + v t - g t^2 / 2 exactly (the
+    leap-frog is exact for a constant acceleration) and is neither lost nor out of the domain
+    by the health checks; beyond a ceiling (its wall contact off, else the contact turns it
+    back into the tank) the same particle has left the domain through it (fatal)."""
+    from jaxslosh.engine.program import case_inputs, make_simulation
+
+    scene = make_scene(tank={"ceiling": ceiling}, numerics={
+        "spray_ambient": True, "wall_contact": "none" if ceiling else "reflect"})
+    sim = make_simulation(scene)
+    inputs = case_inputs(scene, sim.system)
+    ns = sim.system.neighbors
+    top = float(ns.box[1] - ns.offset[1])
+    pos, vel = np.array(inputs.position), np.array(inputs.velocity)
+    i = int(np.argmax(pos[:, 1]))
+    pos[i], vel[i] = [0.4, top + 0.05], [0.0, 3.0]
+    inputs = dataclasses.replace(inputs, position=jnp.asarray(pos), velocity=jnp.asarray(vel))
+    nbrs = ns.allocate(sim.all_positions(inputs, inputs.position))
+    state = sim.init(inputs, nbrs)
+    steps = 100
+
+    def body(carry, _):
+        s, nb = carry
+        s, nb, _ = sim.step(inputs, s, nb)
+        return (s, nb), None
+
+    (final, _), _ = jax.jit(lambda c: jax.lax.scan(body, c, None, length=steps))((state, nbrs))
+    t = steps * sim.system.dt
+    g = scene.fluid.gravity
+    np.testing.assert_allclose(np.asarray(final.position[i]),
+                               [0.4, top + 0.05 + 3.0 * t - 0.5 * g * t * t], atol=1e-9)
+    health = sim.health(inputs, final)
+    lost = 1 if ceiling else 0
+    assert int(health["left_domain"]) == lost and int(health["particles_lost"]) == lost
+    assert bool(health["finite"]) and float(health["max_density_error"]) < 0.01

@@ -3,7 +3,10 @@
 A case is stopped at the first output sample where
 
 - any position, velocity or density is non-finite (the run blew up);
-- a particle has left the computational domain (the cell list is not valid there);
+- a particle has left the computational domain through a wall, the bottom or a ceiling (it
+  has escaped the tank). Spray thrown above an open tank is not stopped for: it flies under
+  the body force alone and falls back in (the neighbour lists stay complete outside the
+  domain, :mod:`jaxslosh.sph.neighbors`);
 - the density error max |rho / rho0 - 1| of the liquid exceeds :data:`MAX_DENSITY_ERROR`
   (weak compressibility lost). Spray (with numerics.spray_ambient: particles whose kernel
   support is too sparse to renormalise, :func:`jaxslosh.sph.forces.sparse_support`) is not
@@ -84,7 +87,7 @@ def health_failure(health: dict, times: np.ndarray, steps: np.ndarray
         elif health["left_domain"][i] > 0:
             code = "left_domain"
             cause = (f"{int(health['left_domain'][i])} particles left the computational "
-                     "domain (escaped through a wall or far above the tank)")
+                     "domain (escaped through a wall, the bottom or the ceiling)")
         elif health["max_density_error"][i] > MAX_DENSITY_ERROR:
             code = "density_error"
             cause = (f"density error {health['max_density_error'][i]:.1%} exceeds "

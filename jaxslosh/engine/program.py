@@ -235,11 +235,16 @@ class Simulation:
         numerics.spray_ambient: :func:`jaxslosh.sph.forces.sparse_support`) and the number of
         spray particles; max |v| (m/s, tank frame) and max |v| / c0;
         fluid particles outside the tank walls (across the wall line), lost (past the first
-        layer of wall particles, i.e. through the wall, or out of the computational domain);
+        layer of wall particles, i.e. through the wall, or out of the computational domain
+        other than above an open tank);
         whether every position, velocity and density is finite (1 / 0); the rebuilds of the
         interval; max |dv/dt| (m/s^2); the effective CFL number dt (c0 + max |v|) / h and the
         force number dt sqrt(max |dv/dt| / h) (:mod:`jaxslosh.engine.health`); left_domain
-        (particles out of the cell-list domain: fatal)."""
+        (particles out of the cell-list domain through a wall, the bottom or a ceiling:
+        fatal). Spray thrown above the domain's top over an open tank (no ceiling) is not
+        lost: it flies under the body force alone (the neighbour lists stay complete,
+        :mod:`jaxslosh.sph.neighbors`) and falls back into the tank (the walls' lines reach
+        up without end, :func:`jaxslosh.sph.boundaries.wall_contact`)."""
         sys = self.bound(inputs)
         params = inputs.params
         tank = self.scene.tank
@@ -247,7 +252,10 @@ class Simulation:
         outside = across_wall_lines(*walls)
         # past the first layer of wall particles, half a spacing into the walls
         through = across_wall_lines(*walls, margin=(0.5 * sys.spacing[0], 0.5 * sys.spacing[1]))
-        in_domain = sys.neighbors.inside(sys.all_positions(state.position))
+        in_domain = sys.neighbors.inside(state.position)
+        if not tank.ceiling:     # spray above an open tank (static)
+            x, z = state.position[:, 0], state.position[:, 1]
+            in_domain = in_domain | ((z > tank.height) & (x >= 0.0) & (x <= tank.length))
         max_speed = jnp.sqrt(jnp.max(jnp.sum(state.velocity**2, axis=-1)))
         max_acc = jnp.sqrt(jnp.max(jnp.sum(state.acceleration**2, axis=-1)))
         dt = jnp.asarray(sys.dt, sys.dtype)
@@ -262,7 +270,7 @@ class Simulation:
             max_speed=max_speed,
             max_mach=max_speed / params.c0,
             particles_outside=jnp.sum(outside),
-            particles_lost=jnp.sum(through | ~in_domain[:sys.n_fluid]),
+            particles_lost=jnp.sum(through | ~in_domain),
             wall_contacts=(jnp.zeros((), jnp.int32) if state.wall_contacts is None
                            else state.wall_contacts),
             finite=_finite(state),

@@ -27,7 +27,8 @@ Layout (SI units; T output times, P probes, S sensors, Nf fluid and Nw wall part
     health/max_speed  (T,)     m/s, tank frame;  health/max_mach (T,)  max |v| / c0
     health/particles_outside (T,)  fluid particles across a wall line
     health/particles_lost (T,) fluid particles through a wall (past the first wall-particle
-                               layer) or out of the computational domain
+                               layer) or out of the computational domain (spray above an
+                               open tank is not lost)
     health/wall_contacts (T,)  fluid particles the walls' elastic contact has turned back
                                since t = 0 (numerics.wall_contact = "reflect"; 0 without)
     health/finite     (T,)     1 if every position, velocity and density is finite

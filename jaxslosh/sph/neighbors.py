@@ -24,7 +24,11 @@ error flag, which the driver reads on the host after every chunk; it then reallo
 overflowed chunk are discarded, not written.
 
 The search domain is [0, box); tank coordinates (origin at the inner lower left corner,
-walls at negative x and z) are shifted by ``offset`` before every build.
+walls at negative x and z) are shifted by ``offset`` before every build. A particle outside
+the domain (spray thrown above an open tank) still gets every pair within the list radius
+from both builders: the host builder files it in the nearest edge cell (clamping never
+lengthens a distance, and the 5 x 5 stencil reaches the list radius from any cell), jax-md's
+cell list hashes it periodically (tests/test_neighbors.py).
 """
 
 from __future__ import annotations
@@ -267,7 +271,8 @@ class NeighborSearch:
                                                                   template)
 
     def inside(self, positions):
-        """Boolean (N,): inside the search domain (outside it the cell list is not valid)."""
+        """Boolean (N,): inside the search domain (the health checks count a fluid particle
+        out of it through a wall, the bottom or a ceiling as lost, and stop the run)."""
         q = positions + self.offset
         return jnp.all((q >= 0.0) & (q < self.box), axis=-1)
 
