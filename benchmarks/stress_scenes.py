@@ -31,7 +31,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _report import report  # noqa: E402
 
 STRESS = Path(__file__).parents[1] / "configs" / "stress"
-SCENES = ("resonance", "large_surge", "pitch", "low_fill", "high_fill", "shallow_bore")
+SCENES = ("resonance", "large_surge", "pitch", "low_fill", "high_fill", "shallow_bore",
+          "shallow_jets")
 
 
 def stress_run(name: str, out: Path, overrides: dict, sweeps: bool = False) -> dict:
