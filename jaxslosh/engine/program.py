@@ -253,9 +253,8 @@ class Simulation:
         # past the first layer of wall particles, half a spacing into the walls
         through = across_wall_lines(*walls, margin=(0.5 * sys.spacing[0], 0.5 * sys.spacing[1]))
         in_domain = sys.neighbors.inside(state.position)
-        if not tank.ceiling:     # spray above an open tank (static)
-            x, z = state.position[:, 0], state.position[:, 1]
-            in_domain = in_domain | ((z > tank.height) & (x >= 0.0) & (x <= tank.length))
+        if not tank.ceiling:     # spray above an open tank, between its walls (static)
+            in_domain = in_domain | ((state.position[:, 1] > tank.height) & ~outside)
         max_speed = jnp.sqrt(jnp.max(jnp.sum(state.velocity**2, axis=-1)))
         max_acc = jnp.sqrt(jnp.max(jnp.sum(state.acceleration**2, axis=-1)))
         dt = jnp.asarray(sys.dt, sys.dtype)
