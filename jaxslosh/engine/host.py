@@ -405,8 +405,7 @@ def _restore(sim, inputs, ckpt: Checkpoint, init_fn, place, allocate, all_positi
     nbrs = allocate(all_positions(inputs, position), int(ckpt.attrs["neighbor_capacity"]),
                     exact=True)
     cells = int(ckpt.attrs["cell_list_capacity"]) or None
-    nbrs = dataclasses.replace(nbrs, cell_list_capacity=cells,
-                               error=type(nbrs.error)(jnp.zeros_like(nbrs.error.code)))
+    nbrs = sim.system.neighbors.cleared(nbrs, cells)
     idx, reference = restore_tree((nbrs.idx, nbrs.reference_position), ckpt.neighbors)
     nbrs = place(dataclasses.replace(nbrs, idx=idx, reference_position=reference))
     template = jax.eval_shape(init_fn, inputs, nbrs)

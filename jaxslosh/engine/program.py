@@ -343,18 +343,20 @@ class Simulation:
                 return s, k + 1, record(s, acc)
             return jax.lax.while_loop(go_on, one, carry)
 
-        def rebuild_step(c):
+        def rebuild(c):
+            """The list rebuilt at the next step's drifted positions, which the next
+            :func:`steps_with` then takes (its first step sees a fresh list). The step is
+            traced once, in ``steps_with``: a rebuild step with its own copy of the step
+            doubled the program's compile time."""
             s, nb, k, rebuilds, acc = c
-            v_half, position = sys.drift(s)
-            nb = sys.neighbors.rebuild(sys.all_positions(position), nb)
-            s = sys.complete(s, v_half, position, nb, sys.params, sys.motion)
-            return s, nb, k + 1, rebuilds + 1, record(s, acc)
+            nb = sys.neighbors.rebuild(sys.all_positions(sys.drift(s)[1]), nb)
+            return s, nb, k, rebuilds + 1, acc
 
         def stretch(c):
             s, nb, k, rebuilds, acc = c
             s, k, acc = steps_with(nb, (s, k, acc))
             c = (s, nb, k, rebuilds, acc)
-            return jax.lax.cond(k < n, rebuild_step, lambda c: c, c)
+            return jax.lax.cond(k < n, rebuild, lambda c: c, c)
 
         tally = (jnp.full((n_sensors,), -jnp.inf, sys.dtype), jnp.zeros((n_sensors,), jnp.int32),
                  jnp.zeros((n_sensors,), sys.dtype))

@@ -43,7 +43,6 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax_md import partition, space
 
 from jaxslosh.sph.kernels import support
 
@@ -51,10 +50,39 @@ from jaxslosh.sph.kernels import support
 # disordered liquid within the list radius R (make_neighbor_search).
 DISORDERED_SHARE = 1.15
 
-__all__ = ["NeighborSearch", "make_neighbor_search", "BUILDERS", "default_builder"]
+__all__ = ["NeighborSearch", "HostNeighborList", "make_neighbor_search", "BUILDERS",
+           "default_builder"]
 
 BUILDERS = ("cells", "jax-md")
-_OVERFLOW = partition.PartitionErrorCode.NEIGHBOR_LIST_OVERFLOW
+
+
+@functools.cache
+def _jax_md():
+    """jax-md's ``partition`` and ``space``, imported at first use: importing jax-md takes
+    8-10 s on 2 CPU cores (its package imports every module, and ``rigid_body`` runs JAX
+    at import), which a run with the host builder (the default on CPU) does not need."""
+    from jax_md import partition, space
+
+    return partition, space
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class HostNeighborList:
+    """A dense neighbour list built by the host cell list: the same fields and properties
+    as jax-md's ``NeighborList`` that the engine reads (a pytree; leading batch axes on the
+    array fields for a batch of cases)."""
+
+    idx: jax.Array                 # (N, max_occupancy) int32, padded with N
+    reference_position: jax.Array  # (N, 2) search coordinates at the build (m)
+    overflow: jax.Array            # () bool: some row had more neighbours than slots
+    max_occupancy: int = dataclasses.field(metadata=dict(static=True))
+
+    cell_list_capacity = None      # the host cell list has no capacity to overflow
+
+    @property
+    def did_buffer_overflow(self) -> jax.Array:
+        return self.overflow
 
 
 def default_builder() -> str:
@@ -185,8 +213,6 @@ def host_neighbor_list(q: np.ndarray, grid: CellGrid, capacity: int):
 class NeighborSearch:
     """Neighbour functions for one particle layout (static, not a pytree)."""
 
-    fns: partition.NeighborListFns
-    rebuild_fns: partition.NeighborListFns   # jax-md, same list radius, rebuilds always
     offset: np.ndarray        # (2,) m, added to tank coordinates
     box: np.ndarray           # (2,) m, size of the search domain
     cutoff: float             # interaction radius: the kernel's support, 3h or 2h (m)
@@ -195,6 +221,30 @@ class NeighborSearch:
     grid: CellGrid | None = None
     capacity_multiplier: float = 1.1
     min_capacity: int = 0     # slots a new list gets at least (make_neighbor_search)
+
+    # ---------------------------------------------------------------- jax-md's functions
+    @functools.cached_property
+    def fns(self):
+        """jax-md's list functions (its ``neighbor_list``; jax-md is imported here). Made
+        outside any trace (the first use may be inside one): they are cached here."""
+        partition, space = _jax_md()
+        with jax.ensure_compile_time_eval():
+            return partition.neighbor_list(
+                space.free()[0], jnp.asarray(self.box), r_cutoff=self.cutoff,
+                dr_threshold=self.skin, capacity_multiplier=self.capacity_multiplier,
+                format=partition.NeighborListFormat.Dense, mask_self=True)
+
+    @functools.cached_property
+    def rebuild_fns(self):
+        """jax-md's list functions that rebuild on every call: dr_threshold = 0 makes jax-md
+        rebuild always, and its list radius is then r_cutoff, so r_cutoff = cutoff + skin
+        gives the same list as :attr:`fns` builds."""
+        partition, space = _jax_md()
+        with jax.ensure_compile_time_eval():
+            return partition.neighbor_list(
+                space.free()[0], jnp.asarray(self.box), r_cutoff=self.cutoff + self.skin,
+                dr_threshold=0.0, capacity_multiplier=self.capacity_multiplier,
+                format=partition.NeighborListFormat.Dense, mask_self=True)
 
     # ---------------------------------------------------------------- one case
     def allocate(self, positions, capacity: int | None = None, exact: bool = False):
@@ -222,7 +272,8 @@ class NeighborSearch:
         width = nbrs.idx.shape[1]
         idx = nbrs.idx[:, :capacity] if capacity <= width else jnp.pad(
             nbrs.idx, ((0, 0), (0, capacity - width)), constant_values=n)
-        error = nbrs.error.update(_OVERFLOW, jnp.asarray(occupancy > capacity))
+        overflow = _jax_md()[0].PartitionErrorCode.NEIGHBOR_LIST_OVERFLOW
+        error = nbrs.error.update(overflow, jnp.asarray(occupancy > capacity))
         return dataclasses.replace(nbrs, idx=idx, error=error, max_occupancy=int(capacity))
 
     def needs_rebuild(self, positions, nbrs):
@@ -270,6 +321,14 @@ class NeighborSearch:
         return jax.jit(jax.vmap(self.rebuild, in_axes=(0, None)))(jnp.asarray(positions),
                                                                   template)
 
+    def cleared(self, nbrs, cell_list_capacity: int | None = None):
+        """``nbrs`` with its overflow flag cleared (and, for jax-md's list, its cell-list
+        capacity set): a list restored from a checkpoint."""
+        if isinstance(nbrs, HostNeighborList):
+            return dataclasses.replace(nbrs, overflow=jnp.zeros_like(nbrs.overflow))
+        return dataclasses.replace(nbrs, cell_list_capacity=cell_list_capacity,
+                                   error=type(nbrs.error)(jnp.zeros_like(nbrs.error.code)))
+
     def inside(self, positions):
         """Boolean (N,): inside the search domain (the health checks count a fluid particle
         out of it through a wall, the bottom or a ceiling as lost, and stop the run)."""
@@ -289,11 +348,9 @@ class NeighborSearch:
         slots = int(densest * self.capacity_multiplier)
         if capacity is not None:
             slots = int(capacity) if exact else max(slots, int(capacity))
-        template = partition.NeighborList(
-            idx=jnp.zeros((q.shape[0], slots), jnp.int32), reference_position=q,
-            error=partition.PartitionError(jnp.zeros((), jnp.uint8)), cell_list_capacity=None,
-            max_occupancy=slots, format=partition.NeighborListFormat.Dense, cell_size=None,
-            cell_list_fn=None, update_fn=None)
+        template = HostNeighborList(idx=jnp.zeros((q.shape[0], slots), jnp.int32),
+                                    reference_position=q, overflow=jnp.zeros((), bool),
+                                    max_occupancy=slots)
         return jax.jit(self._rebuild)(q, template)
 
     def _rebuild(self, q, nbrs):
@@ -305,9 +362,8 @@ class NeighborSearch:
         build = functools.partial(host_neighbor_list, grid=self.grid, capacity=slots)
         idx, densest = jax.pure_callback(build, shapes, jax.lax.stop_gradient(q),
                                          vmap_method="expand_dims")
-        error = partition.PartitionError(
-            nbrs.error.code | jnp.where(densest > slots, jnp.uint8(_OVERFLOW), jnp.uint8(0)))
-        return dataclasses.replace(nbrs, idx=idx, reference_position=q, error=error)
+        return dataclasses.replace(nbrs, idx=idx, reference_position=q,
+                                   overflow=nbrs.overflow | (densest > slots))
 
 
 def make_neighbor_search(lower: np.ndarray, upper: np.ndarray, h: float, skin: float,
@@ -330,17 +386,6 @@ def make_neighbor_search(lower: np.ndarray, upper: np.ndarray, h: float, skin: f
     margin = cutoff + skin
     offset = -np.asarray(lower, float) + margin
     box = np.asarray(upper, float) - np.asarray(lower, float) + 2 * margin
-    displacement, _ = space.free()
-    fns = partition.neighbor_list(
-        displacement, jnp.asarray(box), r_cutoff=cutoff, dr_threshold=skin,
-        capacity_multiplier=capacity_multiplier, format=partition.NeighborListFormat.Dense,
-        mask_self=True)
-    # dr_threshold = 0 makes jax-md rebuild on every call; its list radius is then r_cutoff,
-    # so r_cutoff = cutoff + skin gives the same list as ``fns`` builds.
-    rebuild_fns = partition.neighbor_list(
-        displacement, jnp.asarray(box), r_cutoff=cutoff + skin, dr_threshold=0.0,
-        capacity_multiplier=capacity_multiplier, format=partition.NeighborListFormat.Dense,
-        mask_self=True)
     radius = cutoff + skin
     shape = tuple(max(int(b // (0.5 * radius)), 1) for b in box)
     grid = CellGrid(shape=shape, size=tuple(float(b / s) for b, s in zip(box, shape,
@@ -348,6 +393,6 @@ def make_neighbor_search(lower: np.ndarray, upper: np.ndarray, h: float, skin: f
                     radius=radius)
     floor = 0 if spacing is None else int(math.ceil(
         DISORDERED_SHARE * math.pi * radius**2 / (spacing[0] * spacing[1])))
-    return NeighborSearch(fns=fns, rebuild_fns=rebuild_fns, offset=offset, box=box,
+    return NeighborSearch(offset=offset, box=box,
                           cutoff=cutoff, skin=skin, builder=builder, grid=grid,
                           capacity_multiplier=capacity_multiplier, min_capacity=floor)
