@@ -232,3 +232,29 @@ def test_particles_outside_the_domain_keep_the_list_complete(builder):
     nbrs2, rebuilt = jax.jit(ns.update)(all_moved, ns.allocate(all_pos, 2 * nbrs.idx.shape[1]))
     assert bool(rebuilt) and not bool(nbrs2.did_buffer_overflow)
     assert _brute_pairs(all_moved, ns.cutoff) <= _pairs_from_list(nbrs2.idx, n)
+
+
+NO_JAX_MD = """
+import sys
+import jaxslosh
+scene = jaxslosh.load_scene(sys.argv[1], {"numerics.dx": 0.08, "run.duration": 0.04})
+jaxslosh.run(scene, out=sys.argv[2], progress=False, plot=False)
+print("jax_md" in sys.modules)
+"""
+
+
+def test_a_cpu_run_does_not_import_jax_md(tmp_path):
+    """The host builder (the default on CPU) needs nothing of jax-md, whose import costs
+    8-10 s of every process (docs/performance.md): a run in a fresh process leaves it
+    unimported, and the jax-md builder imports it when asked (the run-equality test above)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    config = Path(__file__).parents[1] / "configs" / "faltinsen_T1.3.toml"
+    env = {k: v for k, v in os.environ.items() if k != "JAXSLOSH_NEIGHBORS"}
+    proc = subprocess.run([sys.executable, "-c", NO_JAX_MD, str(config), str(tmp_path)],
+                          capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.split()[-1] == "False"
