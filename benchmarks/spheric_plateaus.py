@@ -32,6 +32,12 @@ impact of the run and of the record, over the window 0.1-0.2 s after it:
   touch; and ``profile_mbar`` (and the record's): the block mean in 50 ms bins after the
   impact.
 
+And the run's energy budget from one impact to the next (0.3 s before each; J per m of
+breadth, results.h5 energy/): the liquid's energy (kinetic, potential, compression) before
+each impact, and per cycle the tank's work, the losses (artificial viscosity and drag,
+density diffusion, spray rule, wall contacts) and the change of the liquid's energy. A flow
+at a steady state loses per cycle what the tank gives it.
+
 ``--set KEY=VALUE`` (repeatable) changes the scene for a sensitivity run (its own folder).
 
     python benchmarks/spheric_plateaus.py [--dx 0.006] [--out runs/spheric_plateaus]
@@ -162,6 +168,25 @@ def main(argv=None) -> None:
             row["profile_mbar"] = profile(t, p_mean[:, 0], a)
         rows.append(row)
 
+    # The energy budget from one impact to the next (0.3 s before each)
+    e = res.energy
+    energy = e["kinetic"] + e["potential"] + e["compression"]
+    marks = [np.searchsorted(res.probe_time, r["arrival_s"] - 0.3) for r in rows
+             if "arrival_s" in r]
+    cycles = []
+    for i, j in zip(marks[:-1], marks[1:], strict=False):
+        change = {k: float(e[k][j] - e[k][i]) for k in ("tank_work", "dissipation",
+                                                        "diffusion_work", "spray_work",
+                                                        "contact_work")}
+        losses = (change["dissipation"] - change["diffusion_work"] - change["spray_work"]
+                  - change["contact_work"])
+        cycles.append(dict(start_s=float(res.probe_time[i]), end_s=float(res.probe_time[j]),
+                           tank_work=change["tank_work"], losses=losses,
+                           dissipation=change["dissipation"],
+                           diffusion=-change["diffusion_work"], spray=-change["spray_work"],
+                           energy_change=float(energy[j] - energy[i])))
+    energy_before = [float(energy[i] - energy[0]) for i in marks]
+
     # The slow swing before the first impact (0.5-1.5 s): the same ratio where the record and
     # the run agree within 3 % (docs/validation.md)
     swing = (t > 0.5) & (t < 1.5) & (hydro > MIN_PLATEAU)
@@ -185,10 +210,18 @@ def main(argv=None) -> None:
           "record / SPH: " + ", ".join(
               f"{r['record_event_impulse_pa_s']:.0f} / {r.get('event_impulse_pa_s', np.nan):.0f}"
               for r in rows))
+    print("liquid's energy 0.3 s before each impact (J/m, from t = 0): "
+          + ", ".join(f"{v:.1f}" for v in energy_before))
+    for c in cycles:
+        print(f"  {c['start_s']:.2f}-{c['end_s']:.2f} s: tank work {c['tank_work']:.1f}, losses "
+              f"{c['losses']:.1f} (viscosity and drag {c['dissipation']:.1f}, diffusion "
+              f"{c['diffusion']:.1f}, spray {c['spray']:.1f}), energy change "
+              f"{c['energy_change']:.1f} J/m")
     print(f"slow swing 0.5-1.5 s: sensor 1 block mean / hydrostatic of the wall column = "
           f"{swing_ratio:.3f}")
     report([dict(benchmark="spheric_plateaus", dx=args.dx, sets=args.set, impacts=rows,
                  swing_pressure_over_hydrostatic=swing_ratio,
+                 energy_before_impacts_j_per_m=energy_before, cycles=cycles,
                  wall_time_s=float(res.attrs.get("wall_time_s", np.nan)),
                  max_density_error=float(res.attrs.get("max_density_error", np.nan)))],
            args.json)
