@@ -99,7 +99,10 @@ def run_case(dx: float, out: Path, reuse: bool, sets: list[str]):
                  "sensors.positions": [[0.0, z] for z in COLUMN_Z]}
     for item in sets:
         key, _, value = item.partition("=")
-        overrides[key] = json.loads(value) if value[:1] in "[{0123456789-." else value
+        try:
+            overrides[key] = json.loads(value)      # numbers, lists, true / false
+        except json.JSONDecodeError:
+            overrides[key] = value                  # a bare string, e.g. fourtakas
     scene = jaxslosh.load_scene(CONFIG, overrides)
     run_dir = out / ("_".join([f"dx{dx:g}", *(s.replace("=", "") for s in sets)]))
     if not (reuse and (run_dir / "results.h5").is_file()):
