@@ -96,6 +96,7 @@ def test_a_new_list_has_room_for_a_disordered_liquid(builder):
     pos = system.all_positions(system.initial_position)
     nbrs = ns.allocate(pos)
     assert nbrs.max_occupancy >= floor
+    assert ns.new_capacity(pos) == nbrs.max_occupancy      # the sweep's memory estimate
     rng = np.random.default_rng(3)
     jitter = jnp.asarray(rng.uniform(-0.25, 0.25, (system.n_fluid, 2)) * np.array([sx, sz]))
     moved = system.all_positions(system.initial_position + jitter)

@@ -225,25 +225,24 @@ class NeighborSearch:
     # ---------------------------------------------------------------- jax-md's functions
     @functools.cached_property
     def fns(self):
-        """jax-md's list functions (its ``neighbor_list``; jax-md is imported here). Made
-        outside any trace (the first use may be inside one): they are cached here."""
-        partition, space = _jax_md()
-        with jax.ensure_compile_time_eval():
-            return partition.neighbor_list(
-                space.free()[0], jnp.asarray(self.box), r_cutoff=self.cutoff,
-                dr_threshold=self.skin, capacity_multiplier=self.capacity_multiplier,
-                format=partition.NeighborListFormat.Dense, mask_self=True)
+        """jax-md's list functions (its ``neighbor_list``; jax-md is imported here)."""
+        return self._jax_md_fns(self.cutoff, self.skin)
 
     @functools.cached_property
     def rebuild_fns(self):
         """jax-md's list functions that rebuild on every call: dr_threshold = 0 makes jax-md
         rebuild always, and its list radius is then r_cutoff, so r_cutoff = cutoff + skin
         gives the same list as :attr:`fns` builds."""
+        return self._jax_md_fns(self.cutoff + self.skin, 0.0)
+
+    def _jax_md_fns(self, r_cutoff: float, dr_threshold: float):
+        """jax-md's dense list functions in the search box, made outside any trace (the
+        first use may be inside one, and they are cached)."""
         partition, space = _jax_md()
         with jax.ensure_compile_time_eval():
             return partition.neighbor_list(
-                space.free()[0], jnp.asarray(self.box), r_cutoff=self.cutoff + self.skin,
-                dr_threshold=0.0, capacity_multiplier=self.capacity_multiplier,
+                space.free()[0], jnp.asarray(self.box), r_cutoff=r_cutoff,
+                dr_threshold=dr_threshold, capacity_multiplier=self.capacity_multiplier,
                 format=partition.NeighborListFormat.Dense, mask_self=True)
 
     # ---------------------------------------------------------------- one case
@@ -275,6 +274,16 @@ class NeighborSearch:
         overflow = _jax_md()[0].PartitionErrorCode.NEIGHBOR_LIST_OVERFLOW
         error = nbrs.error.update(overflow, jnp.asarray(occupancy > capacity))
         return dataclasses.replace(nbrs, idx=idx, error=error, max_occupancy=int(capacity))
+
+    def new_capacity(self, positions) -> int:
+        """The slots per particle :meth:`allocate` gives a new list for ``positions`` (N, 2),
+        without building the list (host-side; the host builder only counts its densest
+        row)."""
+        if self.builder == "cells":
+            q = np.asarray(positions) + self.offset
+            densest = int(host_neighbor_list(q, self.grid, 0)[1])
+            return self._slots(densest, self._floor(None, False), False)
+        return int(self.allocate(positions).max_occupancy)
 
     def needs_rebuild(self, positions, nbrs):
         """Whether some particle (of any case, for a batch) has moved more than skin / 2
@@ -342,12 +351,18 @@ class NeighborSearch:
             return capacity
         return max(capacity or 0, self.min_capacity)
 
-    def _new_list(self, q, densest: int, capacity: int | None, exact: bool):
-        """A host-built list at q (N, 2) with jax-md's sizing rule (capacity_multiplier x the
-        densest row, at least / exactly ``capacity``)."""
+    def _slots(self, densest: int, capacity: int | None, exact: bool) -> int:
+        """jax-md's sizing rule: capacity_multiplier x the densest row, at least / exactly
+        ``capacity``."""
         slots = int(densest * self.capacity_multiplier)
         if capacity is not None:
             slots = int(capacity) if exact else max(slots, int(capacity))
+        return slots
+
+    def _new_list(self, q, densest: int, capacity: int | None, exact: bool):
+        """A host-built list at q (N, 2) with jax-md's sizing rule (capacity_multiplier x the
+        densest row, at least / exactly ``capacity``)."""
+        slots = self._slots(densest, capacity, exact)
         template = HostNeighborList(idx=jnp.zeros((q.shape[0], slots), jnp.int32),
                                     reference_position=q, overflow=jnp.zeros((), bool),
                                     max_occupancy=slots)

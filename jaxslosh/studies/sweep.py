@@ -112,7 +112,7 @@ def _case_bytes(sim: Simulation) -> tuple[int, int]:
     per-pair temporaries."""
     sys = sim.system
     n = sys.n_fluid + sys.n_wall
-    slots = sys.neighbors.allocate(sys.all_positions(sys.initial_position)).max_occupancy
+    slots = sys.neighbors.new_capacity(sys.all_positions(sys.initial_position))
     item = np.dtype(sys.dtype).itemsize
     return n * slots * 4 + 16 * n * item, n * slots * 40 * item
 
