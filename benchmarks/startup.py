@@ -38,9 +38,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from _baseline import baseline_worktree, sides  # benchmarks/_baseline.py
 from _report import report  # benchmarks/_report.py
 
-ROOT = Path(__file__).resolve().parents[1]
 JOBS = {
     "import": ["-c", "import jaxslosh.engine.program"],
     "run": ["-m", "jaxslosh", "run", "configs/faltinsen_T1.3.toml", "--set", "numerics.dx=0.06",
@@ -80,21 +80,13 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
 
     rows = []
-    with tempfile.TemporaryDirectory() as tmp:
-        base = Path(tmp) / "baseline"
-        subprocess.run(["git", "worktree", "add", "--detach", str(base), args.baseline],
-                       cwd=ROOT, check=True, capture_output=True)
-        try:
-            sides = [("baseline", base), ("today", ROOT)]
-            for r in range(args.rounds):
-                for side, tree in sides if r % 2 == 0 else sides[::-1]:
-                    for name in JOBS:
-                        row = dict(side=side, round=r, **_job(tree, name, Path(tmp) / side))
-                        rows.append(row)
-                        report([row])
-        finally:
-            subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT,
-                           check=False, capture_output=True)
+    with baseline_worktree(args.baseline) as base, tempfile.TemporaryDirectory() as tmp:
+        for r in range(args.rounds):
+            for side, tree in sides(base, r):
+                for name in JOBS:
+                    row = dict(side=side, round=r, **_job(tree, name, Path(tmp) / side))
+                    rows.append(row)
+                    report([row])
 
     def median(side, name, key):
         return round(statistics.median(r[key] for r in rows

@@ -32,9 +32,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from _baseline import baseline_worktree, sides  # benchmarks/_baseline.py
 from _report import report  # benchmarks/_report.py
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def _run(tree: Path, dx: float, extra: list[str]) -> dict:
@@ -59,29 +58,21 @@ def main() -> None:
     p.add_argument("--args", default="", help="more throughput.py options, for both sides")
     p.add_argument("--json")
     args = p.parse_args()
-    with tempfile.TemporaryDirectory(prefix="jaxslosh-baseline-") as tmp:
-        base = Path(tmp) / "tree"
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-f",
-                        str(base), args.baseline], check=True, capture_output=True)
-        try:
-            rows = []
-            for dx in args.dx:
-                best: dict[str, float] = {}
-                for k in range(args.rounds):
-                    order = [("baseline", base), ("today", ROOT)]
-                    for side, tree in order if k % 2 == 0 else order[::-1]:
-                        row = _run(tree, dx, shlex.split(args.args))
-                        rows.append(dict(side=side, commit=args.baseline if side == "baseline"
-                                         else "checkout", round=k, args=args.args, **row))
-                        print(json.dumps(rows[-1]), flush=True)
-                        best[side] = max(best.get(side, 0.0), row["particle_steps_per_s"])
-                rows.append(dict(dx=dx, baseline=args.baseline, args=args.args,
-                                 baseline_particle_steps_per_s=best["baseline"],
-                                 today_particle_steps_per_s=best["today"],
-                                 ratio=best["today"] / best["baseline"]))
-        finally:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
-                            str(base)], check=False, capture_output=True)
+    with baseline_worktree(args.baseline) as base:
+        rows = []
+        for dx in args.dx:
+            best: dict[str, float] = {}
+            for k in range(args.rounds):
+                for side, tree in sides(base, k):
+                    row = _run(tree, dx, shlex.split(args.args))
+                    rows.append(dict(side=side, commit=args.baseline if side == "baseline"
+                                     else "checkout", round=k, args=args.args, **row))
+                    print(json.dumps(rows[-1]), flush=True)
+                    best[side] = max(best.get(side, 0.0), row["particle_steps_per_s"])
+            rows.append(dict(dx=dx, baseline=args.baseline, args=args.args,
+                             baseline_particle_steps_per_s=best["baseline"],
+                             today_particle_steps_per_s=best["today"],
+                             ratio=best["today"] / best["baseline"]))
     report([r for r in rows if "ratio" in r])     # the runs' rows were printed as they came
     if args.json:                                   # every run's row, then the ratios
         Path(args.json).write_text(json.dumps(rows, indent=1) + "\n")
