@@ -23,6 +23,8 @@ checked against jaxslosh's at the timed state (``rate_check``: largest relative 
     python benchmarks/throughput.py --density-diffusion none antuono --no-numba   # its cost
     python benchmarks/throughput.py --wall-contact reflect none --no-numba   # the contact's
     python benchmarks/throughput.py --kernel gaussian_c1 wendland_c2:1.5 --no-numba  # kernels
+    python benchmarks/throughput.py --eddy-viscosity none smagorinsky --no-numba \
+        --density-diffusion antuono     # the eddy viscosity's cost
 
 ``--kernel NAME[:H_OVER_DX]`` sets numerics.kernel (and numerics.h_over_dx, default the
 scene's 1.3); each row then carries kernel, h_over_dx and its pairs within the kernel's support.
@@ -102,13 +104,15 @@ def _with_builder(sim, builder: str | None):
 
 def measure(dx: float, warmup: float, duration: float, dtype: str, numba: bool,
             builder: str | None = None, diffusion: str = "none",
-            wall_contact: str = "reflect", kernel: str | None = None) -> list[dict]:
+            wall_contact: str = "reflect", kernel: str | None = None,
+            eddy: str = "none") -> list[dict]:
     name, _, h_over_dx = (kernel or "").partition(":")
     extra = {"numerics.kernel": name} if name else {}
     if h_over_dx:
         extra["numerics.h_over_dx"] = float(h_over_dx)
     scene = jaxslosh.load_scene(CONFIG, {**extra, "numerics.dx": dx, "numerics.dtype": dtype,
                                          "numerics.wall_contact": wall_contact,
+                                         "numerics.eddy_viscosity": eddy,
                                          "numerics.density_diffusion": diffusion,
                                          # the spray rule with the diffusion (its row sums
                                          # are the antuono gradient's); without, the
@@ -145,7 +149,7 @@ def measure(dx: float, warmup: float, duration: float, dtype: str, numba: bool,
     common = dict(neighbors=system.neighbors.builder, density_diffusion=diffusion,
                   kernel=scene.numerics.kernel, h_over_dx=scene.numerics.h_over_dx,
                   pairs_per_fluid_particle=pairs / system.n_fluid, dt=system.dt,
-                  wall_contact=wall_contact, dx=dx,
+                  wall_contact=wall_contact, eddy_viscosity=eddy, dx=dx,
                   dtype=dtype, particles=n,
                   fluid=system.n_fluid, wall=system.n_wall, steps=steps,
                   device=f"{jax.devices()[0].platform}: {_machine()}")
@@ -199,16 +203,21 @@ def main() -> None:
                    help="numerics.kernel (and h_over_dx) of the step, e.g. gaussian_c1 "
                         "wendland_c2:1.5 (default: the scene's; numba runs with the default "
                         "only, its kernel being the default's)")
+    p.add_argument("--eddy-viscosity", nargs="+", default=["none"],
+                   choices=["none", "smagorinsky"],
+                   help="numerics.eddy_viscosity of the step (default none, the scene "
+                        "default; numba runs with none only)")
     p.add_argument("--json", help="also write all rows to this JSON file")
     args = p.parse_args()
     report((r for dx in args.dx for form in args.density_diffusion
             for c, contact in enumerate(args.wall_contact)
             for k, builder in enumerate(args.neighbors)
             for kernel in args.kernel
+            for eddy in args.eddy_viscosity
             for r in measure(dx, args.warmup, args.duration, args.dtype,
                              not args.no_numba and k == 0 and c == 0 and form == "none"
-                             and kernel is None,
-                             builder, form, contact, kernel)),
+                             and kernel is None and eddy == "none",
+                             builder, form, contact, kernel, eddy)),
            args.json)
 
 

@@ -110,7 +110,8 @@ def case_inputs(scene: Scene, system: SPHSystem, keep_zero: bool = False) -> Cas
     static = system.params
     params = dataclasses.replace(make_params(scene, dtype), balsara=static.balsara,
                                  density_diffusion=static.density_diffusion,
-                                 laminar=static.laminar, boundary_layer=static.boundary_layer)
+                                 laminar=static.laminar, eddy_viscosity=static.eddy_viscosity,
+                                 boundary_layer=static.boundary_layer)
     return CaseInputs(params=params, motion=make_motion(scene, keep_zero=keep_zero,
                                                        dtype=dtype),
                       position=arr(fluid.position), velocity=arr(fluid.velocity),

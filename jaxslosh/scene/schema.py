@@ -330,6 +330,13 @@ class Numerics:
     laminar_viscosity: bool = _f("bool", False, doc="laminar viscosity nu = fluid.viscosity "
                                  "between fluid particles (Morris et al. 1997; walls "
                                  "free-slip for it)")
+    eddy_viscosity: str = _f("str", "none", doc="an eddy viscosity for the flow the particles "
+                             "do not resolve: smagorinsky adds nu_t = (C_s dx)^2 |S| of each "
+                             "particle's strain rate to the laminar pair term (Dalrymple & "
+                             "Rogers 2006; walls free-slip for it; jaxslosh.sph.viscosity)",
+                             choices=("none", "smagorinsky"))
+    smagorinsky: float = _f("float", 0.12, doc="Smagorinsky constant C_s (with "
+                            "eddy_viscosity = smagorinsky)", lo=0, hi=2)
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,8 @@ from jaxslosh.sph.kernels import kernel_gradient_factor
 __all__ = ["SPHParams", "PairGeometry", "pair_geometry", "pressure_from_density",
            "density_from_pressure", "sound_speed_at", "velocity_gradients", "continuity_rate",
            "density_diffusion_rate", "pair_density_difference",
-           "renormalized_density_gradient", "sparse_support", "ambient_spray", "DENSITY_DIFFUSION",
+           "renormalized_density_gradient", "renormalized_velocity_gradient", "sparse_support",
+           "ambient_spray", "DENSITY_DIFFUSION",
            "HYDROSTATIC_DIFFUSION", "RENORMALIZATION_MIN_DET",
            "momentum_rate", "momentum_coefficients", "pair_sum", "row_sums",
            "tangent_sums_fused",
@@ -62,12 +63,15 @@ class SPHParams:
     wall_viscosity: the factor on eq. (9) between fluid and wall particles (dimensionless:
     1 as in the paper, 0 leaves the walls free-slip for the artificial viscosity); nu: the
     kinematic viscosity (m^2/s) of the laminar term and of the boundary-layer damping, and
-    breadth: the tank breadth b (m) of the latter (:mod:`jaxslosh.sph.viscosity`).
+    breadth: the tank breadth b (m) of the latter; smagorinsky: the Smagorinsky constant C_s
+    (dimensionless) and filter_width: the filter width Delta (m, the particle spacing) of the
+    eddy viscosity nu_t = (C_s Delta)^2 |S| (:mod:`jaxslosh.sph.viscosity`).
     ``balsara``, ``density_diffusion`` ("none" | "molteni" | "fourtakas" | "antuono"),
     ``spray_ambient`` (spray held at ambient pressure or above, :func:`sparse_support`),
     ``spray_rejoin`` ("give_back" | "hold": whether the hold is given back as a droplet's
     support refills, :func:`ambient_spray`),
-    ``laminar`` (the laminar viscosity on) and ``boundary_layer`` (None, or the damped mode's
+    ``laminar`` (the laminar viscosity on), ``eddy_viscosity`` (the Smagorinsky eddy
+    viscosity on) and ``boundary_layer`` (None, or the damped mode's
     (omega_m in rad/s, G_m in 1/m, whether the front and back walls count)) and ``kernel``
     (:data:`jaxslosh.sph.kernels.KERNELS`) are static: they
     change the traced program, not a value in it.
@@ -82,11 +86,14 @@ class SPHParams:
     wall_viscosity: jax.Array = 1.0
     nu: jax.Array = 0.0
     breadth: jax.Array = 1.0
+    smagorinsky: jax.Array = 0.0
+    filter_width: jax.Array = 0.0
     balsara: bool = field(default=False, metadata=dict(static=True))
     density_diffusion: str = field(default="none", metadata=dict(static=True))
     spray_ambient: bool = field(default=False, metadata=dict(static=True))
     spray_rejoin: str = field(default="give_back", metadata=dict(static=True))
     laminar: bool = field(default=False, metadata=dict(static=True))
+    eddy_viscosity: bool = field(default=False, metadata=dict(static=True))
     boundary_layer: tuple[float, float, bool] | None = field(default=None,
                                                              metadata=dict(static=True))
     kernel: str = field(default="gaussian_c1", metadata=dict(static=True))
@@ -257,6 +264,26 @@ def renormalized_density_gradient(pairs: PairGeometry, difference, volume_j, flu
     inv = jnp.where(sparse, 0.0, 1.0 / jnp.where(sparse, 1.0, det))
     return (jnp.stack([(mzz * bx - mxz * bz) * inv, (mxx * bz - mxz * bx) * inv], axis=-1),
             sparse)
+
+
+def renormalized_velocity_gradient(pairs: PairGeometry, volume_j, fluid_j):
+    """Renormalised velocity gradient of rows i over their fluid neighbours, ((G_xx, G_xz,
+    G_zx, G_zz) each (R,) in 1/s with G_ab = dv_a / dx_b, sparse (R,) bool), as
+    :func:`renormalized_density_gradient` for each velocity component:
+
+        G_i = B_i M_i^-1,   B_i = sum_j (v_j - v_i) (x) (r_j - r_i) (-F_ij) V_j
+
+    exact for a linear velocity field whatever the support's truncation (a rigid rotation
+    gives G - G^T only, at the free surface and the walls as inside). Zero where det M_i <=
+    RENORMALIZATION_MIN_DET (spray)."""
+    _, (mxx, mxz, mzz, bxx, bxz, bzx, bzz) = _renormalization_sums(
+        pairs, volume_j, fluid_j, lambda w, x, z: w * pairs.vx * x,
+        lambda w, x, z: w * pairs.vx * z, lambda w, x, z: w * pairs.vz * x,
+        lambda w, x, z: w * pairs.vz * z)
+    det, sparse = _determinant(mxx, mxz, mzz)
+    inv = jnp.where(sparse, 0.0, 1.0 / jnp.where(sparse, 1.0, det))
+    return (((bxx * mzz - bxz * mxz) * inv, (bxz * mxx - bxx * mxz) * inv,
+             (bzx * mzz - bzz * mxz) * inv, (bzz * mxx - bzx * mxz) * inv), sparse)
 
 
 def sparse_support(pairs: PairGeometry, volume_j, fluid_j):

@@ -83,6 +83,7 @@ from jaxslosh.sph.timestep import STABLE_CFL, default_time_step, time_step_limit
 from jaxslosh.sph.viscosity import (
     boundary_layer_geometry,
     boundary_layer_rate,
+    eddy_viscosity,
     laminar_coefficients,
 )
 
@@ -312,9 +313,19 @@ class SPHSystem:
         viscous = jnp.where(j >= nf, params.wall_viscosity * viscous, viscous)
         body = body_force(motion, self.time_of(step), position, velocity)
         extra = []
-        if params.laminar:
-            # Morris et al. (1997): sum_j C_ij v_ij over fluid neighbours (jaxslosh.sph.viscosity)
-            lam = laminar_coefficients(geometry, density, rho_j, m_j, mask & (j < nf), params)
+        viscous_pairs = params.laminar or params.eddy_viscosity
+        if viscous_pairs:
+            # Morris et al. (1997): sum_j C_ij v_ij over fluid neighbours, with the
+            # Smagorinsky viscosity of eq. (E1) added to nu (jaxslosh.sph.viscosity, E3)
+            fluid_j = mask & (j < nf)
+            nu_i = nu_j = None
+            if params.eddy_viscosity:
+                nu_t = eddy_viscosity(geometry, m_j / rho_j, fluid_j, params)
+                nu_0 = params.nu if params.laminar else 0.0
+                nu_i = nu_0 + nu_t
+                nu_j = nu_0 + jnp.concatenate([nu_t, jnp.zeros((nw,), nu_t.dtype)])[j]
+            lam = laminar_coefficients(geometry, density, rho_j, m_j, fluid_j, params,
+                                       nu_i, nu_j)
             extra = [lam * geometry.vx, lam * geometry.vz]
             if parts:   # its dissipation -(1/2) sum_ij m_i C_ij |v_ij|^2, row by row
                 extra.append(-0.5 * lam * (geometry.vx * geometry.vx + geometry.vz * geometry.vz))
@@ -323,7 +334,7 @@ class SPHSystem:
         drag = None if params.boundary_layer is None else -gamma * velocity
         if not parts:
             acc = pair_sum(pressure + viscous, geometry, *extra)
-            if params.laminar:
+            if viscous_pairs:
                 acc, more = acc
                 acc = acc + jnp.stack(more, axis=-1)
             return acc + body + (0.0 if drag is None else drag)
@@ -346,7 +357,7 @@ class SPHSystem:
             dissipation = dissipation + gamma * jnp.sum(self.fluid_mass
                                                         * jnp.sum(velocity * velocity, axis=-1))
         laminar = 0.0
-        if params.laminar:
+        if viscous_pairs:
             acc = acc + jnp.stack(more[:2], axis=-1)
             laminar = jnp.sum(self.fluid_mass * more[2])
         return acc, (pair_acc, dissipation, laminar)
@@ -570,6 +581,9 @@ def make_params(scene: Scene, dtype) -> SPHParams:
                      spray_ambient=scene.numerics.spray_ambient,
                      spray_rejoin=scene.numerics.spray_rejoin,
                      laminar=scene.numerics.laminar_viscosity,
+                     smagorinsky=a(scene.numerics.smagorinsky),
+                     filter_width=a(scene.numerics.dx),
+                     eddy_viscosity=scene.numerics.eddy_viscosity == "smagorinsky",
                      kernel=scene.numerics.kernel,
                      boundary_layer=None if damping is None else (
                          *boundary_layer_geometry(damping.mode, scene.tank.length,

@@ -1,5 +1,6 @@
-"""Physical dissipation: laminar viscosity between fluid particles, and the damping of the
-wall boundary layers that a 2D particle model cannot resolve.
+"""Physical dissipation: laminar viscosity between fluid particles, an optional eddy
+viscosity for the flow the particles cannot resolve, and the damping of the wall boundary
+layers that a 2D particle model cannot resolve.
 
 Laminar viscosity (Morris, Fox & Zhu 1997, their eq. 8, with mu = rho nu):
 
@@ -15,6 +16,33 @@ D = -(1/2) sum_ij m_i C_ij |v_ij|^2 >= 0 (W/m). It acts between fluid particles 
 walls are free-slip for it. At water's nu the wall boundary layers are sqrt(2 nu / omega) ~ 1 mm
 thick, far below any particle spacing a sloshing run can afford, so they are modelled instead
 (below), not resolved.
+
+Eddy viscosity (numerics.eddy_viscosity = "smagorinsky"; the sub-particle-scale model of
+Gotoh et al. 2001 and Dalrymple & Rogers 2006, as in Di Mascio et al. 2017's delta-LES-SPH):
+each fluid particle gets the Smagorinsky viscosity of its resolved strain rate,
+
+    nu_t,i = (C_s Delta)^2 |S_i|,   |S| = sqrt(2 S_ab S_ab),   S = (grad v + grad v^T) / 2  (E1)
+    (grad v)_i = B_i M_i^-1,  B_i = sum_j (v_j - v_i) (x) (r_j - r_i) (-F_ij) V_j,
+                              M_i = sum_j (r_j - r_i) (x) (r_j - r_i) (-F_ij) V_j          (E2)
+
+(C_s the Smagorinsky constant, 0.12 in DualSPHysics; Delta the particle spacing, m; nu_t in
+m^2/s), and the laminar pair term above takes the particles' total viscosities,
+
+    C_ij = m_j (rho_i nu_i + rho_j nu_j) / (rho_i rho_j) * F_ij r_ij^2 / (r_ij^2 + 0.01 h^2),
+    nu_i = nu [with numerics.laminar_viscosity] + nu_t,i                                   (E3)
+
+(Morris et al. 1997's form for a variable viscosity mu = rho nu). m_i C_ij is still
+symmetric, so the term conserves momentum and dissipates D >= 0, booked with the laminar
+term's in the energy budget. Its dissipation per unit area is about rho nu_t |S|^2 = rho
+(C_s Delta)^2 |S|^3 (W/m^2): it falls on the sheared, violent parts of a flow (an impact, a breaking
+front, a jet) and hardly on a slow swing. Rigid motion (translation, rotation) has S = 0 and
+is not damped; the renormalised gradient (E2, over fluid neighbours j, V_j = m_j / rho_j;
+Randles & Libersky 1996) makes that hold at the free surface and the walls as well, where a
+plain kernel sum is truncated (spray, too sparse to renormalise, gets nu_t = 0). The walls
+are free-slip for it, as for the laminar term. It is a resolution model: nu_t -> 0 as
+Delta -> 0. The time step is not reduced for it: the explicit limit
+0.125 h^2 / nu_t holds while |S| < 0.125 h^2 / (dt (C_s Delta)^2), about 10^5 1/s at the
+default cfl.
 
 Boundary-layer damping (PHYSICS_NOTES s.3; Keulegan 1959, Miles 1967): the laminar Stokes
 layers on the bottom, on the end walls and, for a tank of breadth b, on the front and back
@@ -45,19 +73,45 @@ import math
 import jax.numpy as jnp
 
 from jaxslosh.scene import natural_frequency
-from jaxslosh.sph.forces import PairGeometry, SPHParams
+from jaxslosh.sph.forces import PairGeometry, SPHParams, renormalized_velocity_gradient
 
-__all__ = ["laminar_coefficients", "boundary_layer_geometry", "boundary_layer_damping_ratio",
-           "boundary_layer_rate"]
+__all__ = ["laminar_coefficients", "strain_rate", "eddy_viscosity", "boundary_layer_geometry",
+           "boundary_layer_damping_ratio", "boundary_layer_rate"]
 
 
-def laminar_coefficients(pairs: PairGeometry, rho_i, rho_j, m_j, fluid_j, params: SPHParams):
+def laminar_coefficients(pairs: PairGeometry, rho_i, rho_j, m_j, fluid_j, params: SPHParams,
+                         nu_i=None, nu_j=None):
     """C_ij (R, K) in 1/s of the laminar term (module docstring): (dv_i/dt)_lam =
-    sum_j C_ij v_ij. ``fluid_j`` (R, K) marks fluid neighbours (wall pairs contribute 0)."""
+    sum_j C_ij v_ij. ``fluid_j`` (R, K) marks fluid neighbours (wall pairs contribute 0).
+    ``nu_i`` (R,) and ``nu_j`` (R, K) are the particles' total viscosities of eq. (E3) in
+    m^2/s (default: params.nu for both)."""
     h2 = params.h * params.h
     ratio = pairs.r2 / (pairs.r2 + 0.01 * h2)
-    mu = params.nu * (rho_i[:, None] + rho_j) / (rho_i[:, None] * rho_j)
+    if nu_i is None:
+        mu = params.nu * (rho_i[:, None] + rho_j) / (rho_i[:, None] * rho_j)
+    else:
+        mu = (rho_i[:, None] * nu_i[:, None] + rho_j * nu_j) / (rho_i[:, None] * rho_j)
     return jnp.where(fluid_j, m_j * mu * pairs.grad_factor * ratio, 0.0)
+
+
+def strain_rate(pairs: PairGeometry, volume_j, fluid_j):
+    """|S_i| = sqrt(2 S_ab S_ab) (R,) in 1/s, eqs. (E1)-(E2), of rows i from their fluid
+    neighbours (``fluid_j`` (R, K); ``volume_j`` (R, K) their volumes m_j / rho_j in m^2),
+    with the renormalised velocity gradient (E2), exact for linear fields at the free surface
+    and the walls too; 0 for spray (support too sparse to renormalise). Its derivative is
+    finite at S = 0 (taken as 0 there)."""
+    (g_xx, g_xz, g_zx, g_zz), _ = renormalized_velocity_gradient(pairs, volume_j, fluid_j)
+    s_xz = 0.5 * (g_xz + g_zx)
+    square = 2.0 * (g_xx * g_xx + g_zz * g_zz + 2.0 * s_xz * s_xz)
+    positive = square > 0.0
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, square, 1.0)), 0.0)
+
+
+def eddy_viscosity(pairs: PairGeometry, volume_j, fluid_j, params: SPHParams):
+    """nu_t,i = (C_s Delta)^2 |S_i| (R,) in m^2/s, eq. (E1), with C_s = params.smagorinsky and
+    Delta = params.filter_width (m)."""
+    length = params.smagorinsky * params.filter_width
+    return length * length * strain_rate(pairs, volume_j, fluid_j)
 
 
 def boundary_layer_geometry(mode: int, length: float, depth: float, gravity: float

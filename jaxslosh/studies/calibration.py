@@ -97,6 +97,8 @@ CALIBRATABLE: dict[str, tuple[str, str, str]] = {
                        "numerics.density_diffusion)", ""),
     "numerics.wall_viscosity": ("sph", "factor on the artificial viscosity between fluid "
                                 "and wall particles, eq. (9)", ""),
+    "numerics.smagorinsky": ("sph", "Smagorinsky constant C_s of the eddy viscosity (with "
+                             "numerics.eddy_viscosity)", ""),
     "fluid.viscosity": ("sph", "kinematic viscosity nu of the laminar term and the [damping] "
                         "boundary layers", "m^2/s"),
     "damping.breadth": ("sph", "tank breadth b of the [damping] boundary layers", "m"),
@@ -116,7 +118,8 @@ AD_MODES = ("auto", "forward", "reverse")
 FORWARD_MODE_MAX_PARAMS = 2
 _SPH_FIELD = {"numerics.alpha": "alpha", "numerics.beta": "beta", "numerics.sound_speed": "c0",
               "numerics.delta": "delta", "numerics.wall_viscosity": "wall_viscosity",
-              "fluid.viscosity": "nu", "damping.breadth": "breadth"}
+              "numerics.smagorinsky": "smagorinsky", "fluid.viscosity": "nu",
+              "damping.breadth": "breadth"}
 
 
 class CalibrationError(SceneError):
@@ -159,6 +162,11 @@ def scene_value(scene: Scene, name: str) -> float:
         return scene.numerics.delta
     if name == "numerics.wall_viscosity":
         return scene.numerics.wall_viscosity
+    if name == "numerics.smagorinsky":
+        if scene.numerics.eddy_viscosity == "none":
+            raise CalibrationError("--param numerics.smagorinsky: the scene has no eddy "
+                                   'viscosity; set numerics.eddy_viscosity = "smagorinsky"')
+        return scene.numerics.smagorinsky
     if name == "fluid.viscosity":
         if not scene.numerics.laminar_viscosity and scene.damping is None:
             raise CalibrationError("--param fluid.viscosity: nothing in the scene uses it; set "
