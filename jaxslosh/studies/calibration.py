@@ -556,6 +556,7 @@ def _tier(scene: Scene, names: tuple[str, ...]) -> str:
             allowed = [k for k, v in CALIBRATABLE.items() if v[0] in (tier, "any")]
             raise CalibrationError(f"--param {n}: not a parameter of model = {model!r}; "
                                    f"allowed: {', '.join(allowed)}")
+        scene_value(scene, n)   # a parameter the scene does not use: its error, before compute
     return tier
 
 
