@@ -70,6 +70,38 @@ def test_mass_and_volume_are_kept(still_water):
     assert 0.0 < init.mass.sum() / expected - 1.0 < 0.01
 
 
+# Every switch of [numerics], [sensors] and [damping] on at once (issue 19's still-water goal).
+EVERY_OPTION = {
+    "numerics": {"dtype": "float32", "density_diffusion": "antuono", "spray_ambient": True,
+                 "balsara": True, "laminar_viscosity": True, "eddy_viscosity": "smagorinsky",
+                 "wall_contact": "reflect", "settle": 0.5},
+    "sensors": {"face": 0.02, "partial_wetting": True},
+    "damping": {"breadth": 0.062},
+}
+
+
+def test_wall_sensors_read_the_hydrostatic_pressure_with_every_option(tmp_path):
+    """Still water with every option on (float32, the default precision; 0.5 s settling):
+    after 2 s the side-wall sensors (2 cm faces) at z = 0.05 ... 0.2 m read rho g (d - z)
+    within 1 % at every output (measured at most 0.57 %, 0.74 % with the defaults; 0.46 % at
+    dx = 0.0125: benchmarks/still_wall_pressure.py). They sit 4 dx or more below the surface,
+    beyond the sensor kernel's 3h = 3.9 dx: one 2 dx below it reads 3.1 % high at this dx
+    (0.25 % at dx = 0.0125), where the kernel's support reaches the truncated free surface.
+    With Molteni's diffusion, which is not hydrostatically consistent, the same run reads 4-8 %
+    off (measured), so the test tells a consistent scheme from one that is not."""
+    heights = np.array([0.05, 0.1, 0.15, 0.2])
+    scene = make_scene(numerics=EVERY_OPTION["numerics"], damping=EVERY_OPTION["damping"],
+                       sensors={"positions": [[0.0, z] for z in heights],
+                                **EVERY_OPTION["sensors"]},
+                       run={"duration": 2.5, "output_interval": 0.05})
+    res = jaxslosh.run(scene, out=tmp_path, progress=False, plot=False)
+    late = res.probe_time >= 2.0
+    head = scene.fluid.density * scene.fluid.gravity * (scene.fluid.depth - heights)
+    assert late.sum() >= 10
+    np.testing.assert_array_less(np.abs(res.pressure[late] / head - 1.0), 0.01)
+    assert res.health["particles_lost"].max() == 0
+
+
 @pytest.mark.parametrize("kernel", ["gaussian_c1", "wendland_c2"])
 def test_free_sloshing_period_matches_linear_theory(tmp_path, kernel):
     # Mode-1 standing wave of amplitude 5 mm (k a = 0.016: linear) in a 1 m tank, d = 0.5 m,
