@@ -88,18 +88,15 @@ def enable_compilation_cache(folder: str) -> str:
     """Persistent compilation cache in a subfolder of ``folder`` per CPU model and feature set
     (a shared folder never serves code built for another CPU); returns that subfolder.
 
-    What it saves depends on the neighbour builder. JAX writes no program that calls back to
-    the host to the cache (jax 0.10, ``jax/_src/compiler.py``: "callbacks" are not
-    serialisable), and on CPU the step calls the default ``cells`` builder through
-    ``jax.pure_callback`` (:mod:`jaxslosh.sph.neighbors`): there only the programs around the
-    step (the initial state, the modal tier, the calibration's optimiser) are cached, and a
-    repeated run compiles its step again (measured 2026-12-21 on the suite's killed-sweep and
-    coupled-study notebook tests: 96 and 94 s with the cache, 95 and 90 s without). With
-    ``JAXSLOSH_NEIGHBORS=jax-md`` (the accelerators' default) the step is cached too (the
-    previous release, before the host builder: a 10 s run at dx = 0.02 took 53.3 s, then
-    46.1 s; a 1 s run at dx = 0.04 8.2 s, then 2.6 s). Off by default: jax 0.10 crashed
-    (segfault) writing a program sharded over two CPU devices to it once (not reproduced on
-    2026-12-21: the two-device sweep test passed twice with the cache on). XLA's CPU loader
+    It holds the step too: the default ``cells`` builder is an XLA custom call
+    (:func:`jaxslosh.sph.neighbors.ffi_neighbor_list`, since 2026-12-24), which JAX can
+    serialise, where the ``jax.pure_callback`` it replaced kept every program that called it
+    out of the cache (jax 0.10, ``jax/_src/compiler.py``: "callbacks" are not serialisable).
+    Measured 2026-12-24 on the CI's smoke run (Faltinsen scene, dx = 0.06, 0.5 s, a fresh
+    process each): 10.1 s without the cache, 11.3 s writing it, 7.1 s reading it. Off by
+    default: jax 0.10 crashed (segfault) writing a program sharded over two CPU devices to it
+    once (not reproduced on 2026-12-21: the two-device sweep test passed twice with the cache
+    on). XLA's CPU loader
     logs a spurious "machine feature +prefer-no-gather is not supported" error at every cache hit
     (openxla/xla#44565), so with the cache on and TF_CPP_MIN_LOG_LEVEL unset XLA's C++ log is
     limited to fatal messages (set before jaxlib loads: :mod:`jaxslosh` does it at import).

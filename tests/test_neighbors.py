@@ -2,6 +2,7 @@
 builders (the host cell list and jax-md's), and the two against each other."""
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -244,10 +245,13 @@ print("jax_md" in sys.modules)
 """
 
 
-def test_a_cpu_run_does_not_import_jax_md(tmp_path):
+def test_a_cpu_run_does_not_import_jax_md_and_its_step_is_cacheable(tmp_path):
     """The host builder (the default on CPU) needs nothing of jax-md, whose import costs
     8-10 s of every process (docs/performance.md): a run in a fresh process leaves it
-    unimported, and the jax-md builder imports it when asked (the run-equality test above)."""
+    unimported, and the jax-md builder imports it when asked (the run-equality test above).
+    With the persistent compilation cache on (JAXSLOSH_CACHE_DIR), the step's program is
+    written to it: the builder is an XLA custom call, not a host callback, which JAX would
+    keep out of the cache."""
     import os
     import subprocess
     import sys
@@ -255,7 +259,34 @@ def test_a_cpu_run_does_not_import_jax_md(tmp_path):
 
     config = Path(__file__).parents[1] / "configs" / "faltinsen_T1.3.toml"
     env = {k: v for k, v in os.environ.items() if k != "JAXSLOSH_NEIGHBORS"}
-    proc = subprocess.run([sys.executable, "-c", NO_JAX_MD, str(config), str(tmp_path)],
+    env["JAXSLOSH_CACHE_DIR"] = str(tmp_path / "cache")
+    proc = subprocess.run([sys.executable, "-c", NO_JAX_MD, str(config), str(tmp_path / "run")],
                           capture_output=True, text=True, timeout=300, env=env)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.split()[-1] == "False"
+    cached = [p.name for p in (tmp_path / "cache").glob("*/*")]
+    assert any(name.startswith("jit_batch_chunk-") for name in cached), cached
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_the_xla_call_builds_the_host_builders_lists(dtype):
+    """ffi_neighbor_list (the cell list called by XLA inside jit) against host_neighbor_list
+    (the same numba code called from numpy): identical rows and densest counts, for one case
+    and for a vmapped batch of three, in float32 and float64; a capacity below the densest
+    row truncates the rows and reports the count (the overflow the driver recovers)."""
+    from jaxslosh.sph.neighbors import ffi_neighbor_list, host_neighbor_list, make_neighbor_search
+
+    search = make_neighbor_search(np.array([-0.05, -0.05]), np.array([1.05, 0.65]), h=0.013,
+                                  skin=0.0035)
+    rng = np.random.default_rng(3)
+    q = (rng.uniform(0, 1, (3, 2000, 2)) * [1.0, 0.6] + search.offset).astype(dtype)
+    for capacity in (60, 20):
+        idx, densest = host_neighbor_list(q, search.grid, capacity)
+        build = functools.partial(ffi_neighbor_list, grid=search.grid, capacity=capacity)
+        one = jax.jit(build)(q[0])
+        batch = jax.jit(jax.vmap(build))(q)
+        np.testing.assert_array_equal(np.asarray(one[0]), idx[0])
+        assert int(one[1]) == densest[0]
+        np.testing.assert_array_equal(np.asarray(batch[0]), idx)
+        np.testing.assert_array_equal(np.asarray(batch[1]), densest)
+    assert densest.min() > 20          # the second capacity did overflow

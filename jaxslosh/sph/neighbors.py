@@ -7,8 +7,10 @@ order):
 
 - ``"cells"`` (default on CPU): a cell list for the fixed tank box built on the host by a
   compiled (numba) counting sort into cells of at least half the list radius and a 5 x 5
-  cell stencil, called from the jitted step through ``jax.pure_callback`` (positions are
-  passed under ``stop_gradient``: the list is integer data, never differentiated). At
+  cell stencil, called from the jitted step as an XLA custom call (:func:`ffi_neighbor_list`:
+  the numba code is registered with XLA's FFI, so no Python runs at a rebuild and the
+  persistent compilation cache can hold the step; positions are passed under
+  ``stop_gradient``: the list is integer data, never differentiated). At
   dx = 0.01 (12,024 particles) a build costs 3.2 ms against 28.6 ms for jax-md's on two
   cores, both inside a jitted scan (benchmarks/step_variants.py): XLA's CPU scatter and
   cumsum, which jax-md's compaction needs, are slow, and in the impacts of the paper's 50 s
@@ -50,8 +52,8 @@ from jaxslosh.sph.kernels import support
 # disordered liquid within the list radius R (make_neighbor_search).
 DISORDERED_SHARE = 1.15
 
-__all__ = ["NeighborSearch", "HostNeighborList", "make_neighbor_search", "BUILDERS",
-           "default_builder"]
+__all__ = ["NeighborSearch", "HostNeighborList", "make_neighbor_search", "host_neighbor_list",
+           "ffi_neighbor_list", "BUILDERS", "default_builder"]
 
 BUILDERS = ("cells", "jax-md")
 
@@ -207,6 +209,108 @@ def host_neighbor_list(q: np.ndarray, grid: CellGrid, capacity: int):
         own = fill_rows(bounds[0], bounds[1], *rest)
         densest[c] = max([own] + [h.result() for h in helped])
     return idx.reshape(lead + (n, capacity)), densest.reshape(lead)
+
+
+# ---------------------------------------------------------------- the builder as an XLA call
+FFI_TARGET = "jaxslosh_cell_list"
+
+# Offsets into XLA's FFI structs (jaxlib/include/xla/ffi/api/c_api.h, API 0.3), in 8-byte
+# words: XLA_FFI_CallFrame {struct_size, extension_start, api, ctx, stage, args {struct_size,
+# extension_start, size, types, args}, rets {struct_size, extension_start, size, types,
+# rets}, ...}; XLA_FFI_Buffer {struct_size, extension_start, dtype, data, rank, dims}.
+_FRAME_EXTENSION, _FRAME_STAGE, _FRAME_ARGS, _FRAME_RETS = 1, 4, 9, 14
+_BUFFER_DTYPE, _BUFFER_DATA, _BUFFER_RANK, _BUFFER_DIMS = 2, 3, 4, 5
+_EXECUTE, _METADATA, _F32 = 3, 1, 11
+_FFI_API_VERSION = (0, 3)
+
+
+@functools.cache
+def _ffi_registered() -> bool:
+    """Register the cell-list builder with XLA as an FFI handler (once per process): a numba
+    ``cfunc`` with the C signature ``XLA_FFI_Error* (XLA_FFI_CallFrame*)`` that reads its
+    buffers from the call frame and runs the same counting sort and rows as
+    :func:`host_neighbor_list`, on XLA's thread. No Python runs at a rebuild, and a program
+    that calls it is a plain custom call: JAX's persistent compilation cache can hold it,
+    which it cannot hold a program with a ``pure_callback``."""
+    import ctypes
+
+    import numba
+    from numba import carray, types
+    from numba.extending import intrinsic
+
+    sort_into_cells, fill_rows = _cell_kernels()
+
+    def pointer_cast(kind):
+        @intrinsic
+        def cast(typingctx, address):
+            def codegen(context, builder, signature, args):
+                return builder.inttoptr(args[0],
+                                        context.get_value_type(signature.return_type))
+            return types.CPointer(kind)(types.int64), codegen
+        return cast
+
+    words, ints, floats32, floats64 = (pointer_cast(k) for k in (
+        types.int64, types.int32, types.float32, types.float64))
+
+    @numba.njit(nogil=True, cache=True)
+    def build(q, grid, idx, densest):
+        """Rows and densest count of each case c of q (C, N, 2) into idx (C, N, K)."""
+        width, height, radius2, nx, nz = grid[0], grid[1], grid[2], int(grid[3]), int(grid[4])
+        for c in range(q.shape[0]):
+            cells = sort_into_cells(q[c], width, height, nx, nz)
+            densest[c] = fill_rows(0, q.shape[1], *cells, nx, nz, radius2, idx[c])
+
+    @numba.cfunc(types.int64(types.CPointer(types.int64)), nopython=True)
+    def handler(frame_address):
+        frame = carray(frame_address, (20,))
+        if frame[_FRAME_EXTENSION] != 0:       # XLA asks for the handler's metadata
+            extension = carray(words(frame[_FRAME_EXTENSION]), (4,))
+            if (extension[1] & 0xFFFFFFFF) == _METADATA:
+                metadata = carray(ints(extension[3]), (10,))
+                metadata[6], metadata[7] = _FFI_API_VERSION
+                metadata[8] = 0                # no traits
+            return 0
+        if (frame[_FRAME_STAGE] & 0xFFFFFFFF) != _EXECUTE:
+            return 0
+        args = carray(words(frame[_FRAME_ARGS]), (2,))
+        rets = carray(words(frame[_FRAME_RETS]), (2,))
+        q_buf, grid_buf = carray(words(args[0]), (6,)), carray(words(args[1]), (6,))
+        idx_buf, densest_buf = carray(words(rets[0]), (6,)), carray(words(rets[1]), (6,))
+        rank = q_buf[_BUFFER_RANK]
+        dims = carray(words(q_buf[_BUFFER_DIMS]), (rank,))
+        n = dims[rank - 2]
+        cases = 1
+        for k in range(rank - 2):
+            cases *= dims[k]
+        capacity = carray(words(idx_buf[_BUFFER_DIMS]), (rank,))[rank - 1]
+        grid = carray(floats64(grid_buf[_BUFFER_DATA]), (5,))
+        idx = carray(ints(idx_buf[_BUFFER_DATA]), (cases, n, capacity))
+        densest = carray(ints(densest_buf[_BUFFER_DATA]), (cases,))
+        if (q_buf[_BUFFER_DTYPE] & 0xFFFFFFFF) == _F32:
+            build(carray(floats32(q_buf[_BUFFER_DATA]), (cases, n, 2)), grid, idx, densest)
+        else:
+            build(carray(floats64(q_buf[_BUFFER_DATA]), (cases, n, 2)), grid, idx, densest)
+        return 0
+
+    address = ctypes.cast(handler.address, ctypes.c_void_p).value
+    jax.ffi.register_ffi_target(FFI_TARGET, jax.ffi.pycapsule(address), platform="cpu")
+    _ffi_registered.handler = handler          # keep the compiled function alive
+    return True
+
+
+def ffi_neighbor_list(q, grid: CellGrid, capacity: int):
+    """:func:`host_neighbor_list` as an XLA custom call inside jit: (idx (..., N, capacity)
+    int32, densest row (...) int32) at search coordinates q (..., N, 2) (any leading batch
+    axes; float32 or float64), the same lists bit for bit."""
+    _ffi_registered()
+    # The grid's float64 constants travel as their bits (int32 pairs), so that float32 runs
+    # need no x64 and compare with the same float64 radius as the host builder.
+    grid_bits = np.array([*grid.size, grid.radius ** 2, *grid.shape], np.float64)
+    lead, n = q.shape[:-2], q.shape[-2]
+    shapes = (jax.ShapeDtypeStruct(lead + (n, capacity), jnp.int32),
+              jax.ShapeDtypeStruct(lead, jnp.int32))
+    return jax.ffi.ffi_call(FFI_TARGET, shapes, vmap_method="expand_dims")(
+        q, jnp.asarray(grid_bits.view(np.int32)))
 
 
 @dataclass(frozen=True)
@@ -369,14 +473,11 @@ class NeighborSearch:
         return jax.jit(self._rebuild)(q, template)
 
     def _rebuild(self, q, nbrs):
-        """The list rebuilt at search coordinates q (N, 2) by the host cell list (jittable,
-        vmappable: a batch of cases is built in one callback)."""
-        n, slots = nbrs.idx.shape[-2:]
-        shapes = (jax.ShapeDtypeStruct((n, slots), jnp.int32),
-                  jax.ShapeDtypeStruct((), jnp.int32))
-        build = functools.partial(host_neighbor_list, grid=self.grid, capacity=slots)
-        idx, densest = jax.pure_callback(build, shapes, jax.lax.stop_gradient(q),
-                                         vmap_method="expand_dims")
+        """The list rebuilt at search coordinates q (N, 2) by the cell list, called by XLA
+        (:func:`ffi_neighbor_list`; jittable, vmappable: a batch of cases is built in one
+        call)."""
+        slots = nbrs.idx.shape[-1]
+        idx, densest = ffi_neighbor_list(jax.lax.stop_gradient(q), self.grid, slots)
         return dataclasses.replace(nbrs, idx=idx, reference_position=q,
                                    overflow=nbrs.overflow | (densest > slots))
 
