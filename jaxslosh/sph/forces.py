@@ -245,6 +245,14 @@ def _determinant(mxx, mxz, mzz):
     return det, det <= RENORMALIZATION_MIN_DET
 
 
+def _renormalized_solves(mxx, mxz, mzz, *rhs):
+    """b M_i^-1 for each row sum pair b = (b_x, b_z) in ``rhs`` (M symmetric 2 x 2), each as
+    (g_x, g_z), and the sparse rows (R,) bool, where every solution is 0."""
+    det, sparse = _determinant(mxx, mxz, mzz)
+    inv = jnp.where(sparse, 0.0, 1.0 / jnp.where(sparse, 1.0, det))
+    return [((mzz * bx - mxz * bz) * inv, (mxx * bz - mxz * bx) * inv) for bx, bz in rhs], sparse
+
+
 def renormalized_density_gradient(pairs: PairGeometry, difference, volume_j, fluid_j):
     """Renormalised gradient (R, 2) in kg/m^4 of the density field whose pair differences are
     ``difference`` (R, K) (:func:`pair_density_difference`), over the fluid neighbours
@@ -260,10 +268,8 @@ def renormalized_density_gradient(pairs: PairGeometry, difference, volume_j, flu
     _, (mxx, mxz, mzz, bx, bz) = _renormalization_sums(
         pairs, volume_j, fluid_j, lambda w, x, z: -difference * w * x,
         lambda w, x, z: -difference * w * z)
-    det, sparse = _determinant(mxx, mxz, mzz)
-    inv = jnp.where(sparse, 0.0, 1.0 / jnp.where(sparse, 1.0, det))
-    return (jnp.stack([(mzz * bx - mxz * bz) * inv, (mxx * bz - mxz * bx) * inv], axis=-1),
-            sparse)
+    (gradient,), sparse = _renormalized_solves(mxx, mxz, mzz, (bx, bz))
+    return jnp.stack(gradient, axis=-1), sparse
 
 
 def renormalized_velocity_gradient(pairs: PairGeometry, volume_j, fluid_j):
@@ -280,10 +286,9 @@ def renormalized_velocity_gradient(pairs: PairGeometry, volume_j, fluid_j):
         pairs, volume_j, fluid_j, lambda w, x, z: w * pairs.vx * x,
         lambda w, x, z: w * pairs.vx * z, lambda w, x, z: w * pairs.vz * x,
         lambda w, x, z: w * pairs.vz * z)
-    det, sparse = _determinant(mxx, mxz, mzz)
-    inv = jnp.where(sparse, 0.0, 1.0 / jnp.where(sparse, 1.0, det))
-    return (((bxx * mzz - bxz * mxz) * inv, (bxz * mxx - bxx * mxz) * inv,
-             (bzx * mzz - bzz * mxz) * inv, (bzz * mxx - bzx * mxz) * inv), sparse)
+    ((g_xx, g_xz), (g_zx, g_zz)), sparse = _renormalized_solves(mxx, mxz, mzz, (bxx, bxz),
+                                                                (bzx, bzz))
+    return (g_xx, g_xz, g_zx, g_zz), sparse
 
 
 def sparse_support(pairs: PairGeometry, volume_j, fluid_j):
