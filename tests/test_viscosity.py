@@ -240,25 +240,3 @@ def test_smagorinsky_viscosity_decays_a_vortex_at_the_predicted_rate():
                  / np.trapezoid(np.trapezoid(kinetic, g), g))
     assert abs((rate(True) - rate(False)) / predicted - 1) < 0.08
 
-
-def test_smagorinsky_constant_is_calibratable_with_the_exact_derivative():
-    # dL/dC_s of a 0.4 s resonant surge at dx = 0.05 (float64, forward mode, the calibration's
-    # default for one parameter) against central differences with a 0.1 % step: within 1 %
-    # (measured 1e-7 over 0.6 s, both modes). With the eddy viscosity off the parameter is
-    # refused by name, by the misfit as by calibrate (a derivative that is zero by construction
-    # would otherwise stall a fit silently).
-    from jaxslosh.studies.calibration import CalibrationError, make_misfit
-
-    scene = jaxslosh.load_scene("configs/faltinsen_T1.3.toml", {
-        "numerics.dx": 0.05, "run.duration": 0.4, "numerics.dtype": "float64",
-        "numerics.eddy_viscosity": "smagorinsky", "surge.amplitude": 0.05,
-        "surge.frequency_ratio": 1.0})
-    misfit = make_misfit(scene, None, ["numerics.smagorinsky"], window=(0.0, 0.4))
-    loss, grad, _ = misfit.value_and_grad([0.5])
-    step = 5e-4
-    fd = (misfit.value([0.5 + step]) - misfit.value([0.5 - step])) / (2 * step)
-    assert loss > 0 and grad[0] != 0
-    assert grad[0] == pytest.approx(fd, rel=0.01)
-    with pytest.raises(CalibrationError, match="numerics.smagorinsky"):
-        make_misfit(scene.replace(**{"numerics.eddy_viscosity": "none"}), None,
-                    ["numerics.smagorinsky"], window=(0.0, 0.4))
