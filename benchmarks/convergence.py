@@ -36,12 +36,15 @@ modal theory is the answer. For each variant of the method and each dx this meas
 - from a free decay of mode 1 (initial surface 10 mm cos(pi x / l), no motion, 10 s, fitted
   a exp(-xi omega t) cos(omega t + phi) + c): ``omega_error`` (omega / omega_1 - 1) and ``xi``.
 
-Variants (``--variants``), each naming its density diffusion so that it does not follow the
-default: without density diffusion (the default until 2026-12-19), "lattice" (start from the
-lattice, alpha = 0.01), "settled" (numerics.settle = 1 s, alpha = 0.01), "settled_alpha0"
-(settle 1 s, no artificial viscosity); with the Antuono et al. (2010) density diffusion,
-delta = 0.1 (the default since), "antuono" (from the lattice, alpha = 0.01: today's default),
-"settled_antuono" (settle 1 s) and "settled_antuono_alpha0.002" (settle 1 s, alpha = 0.002).
+Variants (``--variants``): "scene", configs/small_amplitude.toml as it is (since 2026-12-24:
+settled 1 s, free-slip walls for eq. 9, the default density diffusion); the others each name
+their density diffusion and settling so that they do not follow the scene, and the paper's walls
+(numerics.wall_viscosity = 1), with which they were measured: without density diffusion (the
+default until 2026-12-19), "lattice" (start from the lattice, alpha = 0.01), "settled"
+(numerics.settle = 1 s, alpha = 0.01), "settled_alpha0" (settle 1 s, no artificial viscosity);
+with the Antuono et al. (2010) density diffusion, delta = 0.1 (the default since), "antuono"
+(from the lattice, alpha = 0.01: today's default), "settled_antuono" (settle 1 s) and
+"settled_antuono_alpha0.002" (settle 1 s, alpha = 0.002).
 The observed order between successive dx is printed per variant. Writes one JSON line per row
 (``--json`` collects them; docs/convergence.json holds the first three,
 docs/convergence_diffusion.json the last three; docs/convergence_modes.json is
@@ -76,17 +79,23 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _report import report  # noqa: E402
 
 CONFIG = Path(__file__).parents[1] / "configs" / "small_amplitude.toml"
+# The variants below were measured with the paper's walls (eq. 9 on the fluid-wall pairs,
+# numerics.wall_viscosity = 1, the default); the scene itself is free-slip since 2026-12-24,
+# so each names it. "scene" is configs/small_amplitude.toml as it is.
+PAPER_WALLS = {"numerics.wall_viscosity": 1.0}
 VARIANTS = {
-    "lattice": {"numerics.settle": 0.0, "numerics.density_diffusion": "none"},
-    "settled": {"numerics.settle": 1.0, "numerics.density_diffusion": "none"},
+    "scene": {},
+    "lattice": {"numerics.settle": 0.0, "numerics.density_diffusion": "none", **PAPER_WALLS},
+    "settled": {"numerics.settle": 1.0, "numerics.density_diffusion": "none", **PAPER_WALLS},
     "settled_alpha0": {"numerics.settle": 1.0, "numerics.alpha": 0.0,
-                       "numerics.density_diffusion": "none"},
-    "antuono": {"numerics.settle": 0.0, "numerics.density_diffusion": "antuono"},
-    "settled_antuono": {"numerics.settle": 1.0, "numerics.density_diffusion": "antuono"},
+                       "numerics.density_diffusion": "none", **PAPER_WALLS},
+    "antuono": {"numerics.settle": 0.0, "numerics.density_diffusion": "antuono", **PAPER_WALLS},
+    "settled_antuono": {"numerics.settle": 1.0, "numerics.density_diffusion": "antuono",
+                        **PAPER_WALLS},
     "settled_antuono_alpha0.002": {"numerics.settle": 1.0, "numerics.alpha": 0.002,
-                                   "numerics.density_diffusion": "antuono"},
+                                   "numerics.density_diffusion": "antuono", **PAPER_WALLS},
     "settled_antuono_alpha0": {"numerics.settle": 1.0, "numerics.alpha": 0.0,
-                               "numerics.density_diffusion": "antuono"},
+                               "numerics.density_diffusion": "antuono", **PAPER_WALLS},
 }
 
 

@@ -35,13 +35,16 @@ from _report import report  # noqa: E402
 INVISCID = {"numerics.density_diffusion": "none", "numerics.alpha": 0.0,
             "numerics.wall_viscosity": 0.0}
 WENDLAND = {"numerics.kernel": "wendland_c2"}
+# From the lattice with the paper's walls, as measured (the scene itself settles and is
+# free-slip since 2026-12-24).
+PAPER = {"numerics.settle": 0.0, "numerics.wall_viscosity": 1.0}
 CASES = {
-    "gaussian_c1_h1.3": {"numerics.settle": 0.0},
-    "gaussian_c1_h1.3_inviscid": INVISCID,
-    "gaussian_c1_h1.0_inviscid": {**INVISCID, "numerics.h_over_dx": 1.0},
-    "wendland_c2_h1.5": {**WENDLAND, "numerics.h_over_dx": 1.5},
-    "wendland_c2_h1.5_inviscid": {**WENDLAND, **INVISCID, "numerics.h_over_dx": 1.5},
-    "wendland_c2_h2.0": {**WENDLAND, "numerics.h_over_dx": 2.0},
+    "gaussian_c1_h1.3": PAPER,
+    "gaussian_c1_h1.3_inviscid": {**PAPER, **INVISCID},
+    "gaussian_c1_h1.0_inviscid": {**PAPER, **INVISCID, "numerics.h_over_dx": 1.0},
+    "wendland_c2_h1.5": {**PAPER, **WENDLAND, "numerics.h_over_dx": 1.5},
+    "wendland_c2_h1.5_inviscid": {**PAPER, **WENDLAND, **INVISCID, "numerics.h_over_dx": 1.5},
+    "wendland_c2_h2.0": {**PAPER, **WENDLAND, "numerics.h_over_dx": 2.0},
 }
 
 

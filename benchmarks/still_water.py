@@ -43,7 +43,8 @@ def still_run(dx: float, dtype: str, diffusion: str, alpha: float, settle: float
     scene = jaxslosh.load_scene(CONFIG, {
         "numerics.dx": dx, "numerics.dtype": dtype, "numerics.density_diffusion": diffusion,
         "numerics.alpha": alpha, "numerics.delta": delta, "numerics.settle": settle,
-        "surge.amplitude": 1e-12, "run.duration": duration, "run.output_interval": 0.01})
+        "numerics.wall_viscosity": 1.0, "surge.amplitude": 1e-12, "run.duration": duration,
+        "run.output_interval": 0.01})
     length = scene.tank.length
     scene = scene.replace(probes={"x": [0.05, 0.5 * length, length - 0.05]})
     res = jaxslosh.run(scene, out=out / f"still_{dx}_{dtype}_{diffusion}_{delta}_{alpha}_{settle}",
@@ -77,7 +78,7 @@ def settled_rows(dx: float, dtype: str, diffusion: str, alpha: float, settle: fl
     scene = jaxslosh.load_scene(CONFIG, {
         "numerics.dx": dx, "numerics.dtype": dtype, "numerics.density_diffusion": diffusion,
         "numerics.alpha": alpha, "numerics.delta": delta, "numerics.settle": settle,
-        "surge.amplitude": 1e-12})
+        "numerics.wall_viscosity": 1.0, "surge.amplitude": 1e-12})
     sim = make_simulation(scene, energy_budget=False)
     system = sim.system
     inputs = case_inputs(scene, system)

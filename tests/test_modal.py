@@ -166,8 +166,9 @@ def test_centre_of_mass_of_the_modal_surface():
 
 def test_sph_matches_linear_theory_at_small_amplitude(tmp_path):
     # A / l = 0.002 at 0.7 omega1: linear theory is the reference. dx = 0.03 (~1150 fluid
-    # particles), the first 4 s (the largest crest comes at 3.4 s). Measured: crest 1.3 %
-    # high (4 % with the kernel of eq. (10) as printed).
+    # particles), the first 4 s (the largest crest comes at 3.4 s), the scene as it is
+    # (settled 1 s, free-slip walls for eq. 9). Measured 2026-12-24: crest 3.9 % high (one
+    # sample of a probe 0.05 m from the wall; 1.3 % from the lattice with the paper's walls).
     scene = jaxslosh.load_scene(CONFIGS / "small_amplitude.toml",
                                 {"numerics.dx": 0.03, "run.duration": 4.0})
     l, d = scene.tank.length, scene.fluid.depth
@@ -181,18 +182,19 @@ def test_sph_matches_linear_theory_at_small_amplitude(tmp_path):
     # The liquid's centre of mass, which needs no probe: x_c - l/2 = int (x - l/2) eta dx
     # / (l d). SPH's particles against SPH's own surface (16 probes, midpoint rule: 0.2 % of
     # the signal for linear theory's surface), measured 0.9 % RMS; against linear theory's
-    # closed form, 3.6 % RMS (mostly the lattice start's lag) and 0.996 in amplitude (1.3 %,
-    # 5.8 % and 1.001 with the kernel of eq. (10) as printed).
+    # closed form, 2.1 % RMS and 1.004 in amplitude (from the lattice with the paper's walls
+    # 3.6 % and 0.996, mostly the start's lag; 5.8 % and 1.001 with the kernel of eq. (10)
+    # as printed).
     rms = lambda a: float(np.sqrt(np.mean(a**2)))  # noqa: E731
     x_sph = sph.centre_of_mass[:, 0] - sph.centre_of_mass[0, 0]
     x_lin = lin.centre_of_mass[:, 0] - l / 2
     x_surface = sph.elevation[:, 1:] @ (cells - l / 2) / (16 * d)
     assert rms(x_sph - x_surface) < 0.04 * rms(x_lin)
-    assert rms(x_sph - x_lin) < 0.10 * rms(x_lin)
+    assert rms(x_sph - x_lin) < 0.05 * rms(x_lin)
     assert abs(np.dot(x_sph, x_lin) / np.dot(x_lin, x_lin) - 1.0) < 0.03
     # Wall pressure at mid-depth agrees too: sample by sample within the weakly-compressible
-    # acoustic noise (~rho c0 dv, 1-2 % at Mach 0.1), and on average within 1 % (measured
-    # +0.35 %, the same small hydrostatic bias as in still water).
+    # acoustic noise (~rho c0 dv, 1-2 % at Mach 0.1; measured 0.4 % at most), and on average
+    # within 1 % (measured +0.28 %, the same small hydrostatic bias as in still water).
     np.testing.assert_allclose(sph.pressure[25:, 0], lin.pressure[25:, 0], rtol=0.02)
     assert abs(sph.pressure[25:, 0].mean() / lin.pressure[25:, 0].mean() - 1) < 0.01
 
