@@ -55,9 +55,17 @@ with one --set each).
 ``--set numerics.delta=0.05``); the rows then name the variant with them, e.g.
 "settled_antuono_alpha0+numerics.delta=0.05".
 
+``--ensemble N`` runs each forced row N times, member k with the surge amplitude scaled by
+1 + k 1e-4 (member 0 is the scene itself). Linear theory scales with the amplitude, so the
+relative difference should not move; what moves it is the run-to-run scatter of the
+particles' motion (float32 round-off and dt grown through the flow: 0.0369 +- 0.0006 at
+dx 0.02, 0.0301 +- 0.0033 at dx 0.015 on the scene, docs/convergence_scatter.json). Each
+member is reported, then an "ensemble" row with the mean and the sample standard deviation;
+the observed orders are then those of the means.
+
     python benchmarks/convergence.py [--dx 0.04 0.03 0.02 0.015] [--variants ...]
         [--set KEY=VALUE ...] [--json docs/convergence.json] [--out runs/convergence]
-        [--no-decay] [--no-still] [--mode-probes N] [--reuse]
+        [--no-decay] [--no-still] [--mode-probes N] [--ensemble N] [--reuse]
 """
 
 from __future__ import annotations
@@ -321,11 +329,42 @@ def _vertical_spacing(scene) -> float:
     return lattice_spacing(scene.tank.length, scene.fluid.depth, scene.numerics.dx)[1]
 
 
+ENSEMBLE_STEP = 1e-4   # --ensemble: member k's surge amplitude is (1 + k ENSEMBLE_STEP) A
+
+
+def ensemble(dx: float, variant: str, out: Path, members: int, mode_probes: int = 0):
+    """The forced row of ``variant`` at ``dx`` for each of ``members`` surge amplitudes (1 + k
+    ENSEMBLE_STEP) A, then a row (case "ensemble") with the mean and sample standard
+    deviation of their relative_rms (and of relative_rms_second_order)."""
+    amplitude = jaxslosh.load_scene(CONFIG, VARIANTS[variant]).surge.amplitude
+    rows = []
+    for k in range(members):
+        name = variant if k == 0 else f"{variant}@member{k}"
+        VARIANTS.setdefault(name, {**VARIANTS[variant],
+                                   "surge.amplitude": amplitude * (1 + k * ENSEMBLE_STEP)})
+        row = forced(dx, name, out, mode_probes)
+        row.update(variant=variant, member=k, amplitude_factor=1 + k * ENSEMBLE_STEP)
+        rows.append(row)
+        yield row
+
+    def stats(key):
+        v = np.array([r[key] for r in rows])
+        return float(v.mean()), (float(v.std(ddof=1)) if len(v) > 1 else math.nan)
+
+    (mean, sd), (mean2, sd2) = stats("relative_rms"), stats("relative_rms_second_order")
+    yield dict(case="ensemble", variant=variant, dx=dx, members=members, relative_rms=mean,
+               relative_rms_sd=sd, relative_rms_second_order=mean2,
+               relative_rms_second_order_sd=sd2,
+               member_relative_rms=[r["relative_rms"] for r in rows])
+
+
 def orders(rows: list[dict]) -> list[dict]:
-    """Observed order log(e1 / e2) / log(dx1 / dx2) of relative_rms between successive dx."""
+    """Observed order log(e1 / e2) / log(dx1 / dx2) of relative_rms between successive dx (of
+    the ensemble means where the rows hold ensembles)."""
     out = []
-    for v in {r["variant"] for r in rows if r["case"] == "forced"}:
-        f = sorted((r for r in rows if r["case"] == "forced" and r["variant"] == v),
+    case = "ensemble" if any(r["case"] == "ensemble" for r in rows) else "forced"
+    for v in {r["variant"] for r in rows if r["case"] == case}:
+        f = sorted((r for r in rows if r["case"] == case and r["variant"] == v),
                    key=lambda r: -r["dx"])
         for a, b in zip(f, f[1:], strict=False):
             out.append(dict(case="order", variant=v, dx=[a["dx"], b["dx"]],
@@ -346,12 +385,17 @@ def main(argv=None) -> None:
                          "report modes 1, 3, 5 of the surface against linear theory")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a scene override added to every variant (repeatable)")
+    ap.add_argument("--ensemble", type=int, default=1, metavar="N",
+                    help="forced runs: N members with the surge amplitude scaled by 1 + k "
+                         f"{ENSEMBLE_STEP:g}, and their mean and standard deviation")
     ap.add_argument("--reuse", action="store_true",
                     help="take each completed run of the same scene from --out instead of "
                          "repeating it (wall_s is then the stored run's)")
     ap.add_argument("--json")
     ap.add_argument("--out")
     args = ap.parse_args(argv)
+    if args.ensemble < 1:
+        ap.error(f"--ensemble: {args.ensemble} members; give 1 or more")
     global REUSE
     REUSE = args.reuse
     extra = dict(parse_override(o) for o in args.set)
@@ -367,6 +411,11 @@ def main(argv=None) -> None:
         done = []
         for v in args.variants:
             for dx in args.dx:
+                if args.ensemble > 1:
+                    for row in ensemble(dx, v, out, args.ensemble, args.mode_probes):
+                        done.append(row)
+                        yield row
+                    continue
                 done.append(forced(dx, v, out, args.mode_probes))
                 yield done[-1]
             if not args.no_still:

@@ -92,3 +92,33 @@ def test_mode_1_on_the_lattice_has_linear_theorys_stiffness_within_1_percent_con
     assert abs(fine["omega_error"]) < 0.3 * abs(coarse["omega_error"])
     for r in (coarse, fine):   # the parts add up to the whole
         assert math.isclose(r["bulk"] + r["near_walls"] + r["top"], r["R"], rel_tol=1e-9)
+
+
+def test_an_ensemble_perturbs_the_amplitude_and_orders_follow_its_means(monkeypatch, tmp_path):
+    # benchmarks/convergence.py --ensemble N: member k runs the scene with the surge amplitude
+    # (1 + k 1e-4) A; the "ensemble" row holds the members' mean and sample standard
+    # deviation, and the observed orders are those of the means, not of one member.
+    import convergence
+
+    seen = []
+
+    def fake_forced(dx, variant, out, mode_probes=0):
+        scene = convergence.jaxslosh.load_scene(convergence.CONFIG,
+                                                convergence.VARIANTS[variant])
+        seen.append(scene.surge.amplitude)
+        e = 4.0 * dx * (1 + 0.1 * (len(seen) % 3 - 1))   # the members 10 % apart
+        return dict(case="forced", variant=variant, dx=dx, relative_rms=e,
+                    relative_rms_second_order=e)
+
+    monkeypatch.setattr(convergence, "forced", fake_forced)
+    rows = [r for dx in (0.02, 0.01) for r in convergence.ensemble(dx, "scene", tmp_path, 3)]
+    base = convergence.jaxslosh.load_scene(convergence.CONFIG).surge.amplitude
+    np.testing.assert_allclose(seen[:3], [base, base * 1.0001, base * 1.0002], rtol=1e-12)
+    means = [r for r in rows if r["case"] == "ensemble"]
+    assert [r["dx"] for r in means] == [0.02, 0.01]
+    members = [r["relative_rms"] for r in rows if r["case"] == "forced" and r["dx"] == 0.02]
+    assert [r["member"] for r in rows if r["case"] == "forced"] == [0, 1, 2, 0, 1, 2]
+    assert math.isclose(means[0]["relative_rms"], np.mean(members), rel_tol=1e-12)
+    assert math.isclose(means[0]["relative_rms_sd"], np.std(members, ddof=1), rel_tol=1e-12)
+    (order,) = convergence.orders(rows)
+    assert math.isclose(order["order"], 1.0, rel_tol=1e-9)     # the means are exactly 4 dx
