@@ -7,7 +7,9 @@ each wall and at mid-tank. Mirror symmetry splits the wall probes' readings into
 part (their mean: modes 2, 4, ... and a change of the mean level) and an antisymmetric one
 (half their difference: modes 1, 3, ...). Each run prints one JSON line per window of the run
 (``--windows``, s): the antisymmetric part's standard deviation, the symmetric part's mean and
-standard deviation, and the mid-tank probe's mean and standard deviation (mm). An exact
+standard deviation, and the mid-tank probe's mean and standard deviation (mm), and the energy
+budget from t = 0 to the window's end (J/m: the liquid's KE + PE + EC change, the viscous
+dissipation, the diffusion's work, the residual; :func:`energy_since_start`). An exact
 scheme reads zero throughout; a float64 run of this mirror-symmetric lattice keeps the
 antisymmetric part at zero to the bit, so float32 against float64 tells round-off's share.
 
@@ -61,8 +63,25 @@ def still_run(dx: float, dtype: str, diffusion: str, alpha: float, settle: float
                          symmetric_mean_mm=round(float(sym[w].mean()), 5),
                          symmetric_std_mm=round(float(sym[w].std()), 5),
                          mid_mean_mm=round(float(e[w, 1].mean()), 5),
-                         mid_std_mm=round(float(e[w, 1].std()), 5)))
+                         mid_std_mm=round(float(e[w, 1].std()), 5),
+                         **energy_since_start(res.energy, b)))
     return rows
+
+
+def energy_since_start(energy: dict, at: float) -> dict:
+    """The energy budget from t = 0 (the settled state) to the output nearest ``at`` (s), J per
+    m of breadth: the change of the liquid's KE + PE + EC (negative: the liquid still
+    settling), what the viscous terms dissipated (D), the density diffusion's work and the
+    budget's residual (the wall treatment's energy error); {} without the budget."""
+    if "kinetic" not in energy:
+        return {}
+    t = energy["time"]
+    i = int(abs(t - at).argmin())
+    total = energy["kinetic"] + energy["potential"] + energy["compression"]
+    return dict(energy_change_j_per_m=round(float(total[i] - total[0]), 5),
+                dissipation_j_per_m=round(float(energy["dissipation"][i]), 5),
+                diffusion_work_j_per_m=round(float(energy["diffusion_work"][i]), 5),
+                residual_j_per_m=round(float(energy["residual"][i]), 5))
 
 
 def settled_rows(dx: float, dtype: str, diffusion: str, alpha: float, settle: float,
