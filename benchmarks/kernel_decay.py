@@ -37,7 +37,7 @@ INVISCID = {"numerics.density_diffusion": "none", "numerics.alpha": 0.0,
 WENDLAND = {"numerics.kernel": "wendland_c2"}
 # From the lattice with the paper's walls, as measured (the scene itself settles and is
 # free-slip since 2026-12-24).
-PAPER = {"numerics.settle": 0.0, "numerics.wall_viscosity": 1.0}
+PAPER = {"numerics.settle": 0.0, **convergence.PAPER_WALLS}
 CASES = {
     "gaussian_c1_h1.3": PAPER,
     "gaussian_c1_h1.3_inviscid": {**PAPER, **INVISCID},

@@ -40,13 +40,20 @@ from _report import report  # noqa: E402
 CONFIG = Path(__file__).parents[1] / "configs" / "small_amplitude.toml"
 
 
-def still_run(dx: float, dtype: str, diffusion: str, alpha: float, settle: float,
-              duration: float, windows: list[float], out: Path, delta: float = 0.1) -> list[dict]:
-    scene = jaxslosh.load_scene(CONFIG, {
+def still_scene(dx: float, dtype: str, diffusion: str, alpha: float, settle: float,
+                delta: float, **extra):
+    """The scene with the surge off and the paper's walls (numerics.wall_viscosity = 1, as
+    measured; the scene file itself is free-slip since 2026-12-24), plus ``extra`` keys."""
+    return jaxslosh.load_scene(CONFIG, {
         "numerics.dx": dx, "numerics.dtype": dtype, "numerics.density_diffusion": diffusion,
         "numerics.alpha": alpha, "numerics.delta": delta, "numerics.settle": settle,
-        "numerics.wall_viscosity": 1.0, "surge.amplitude": 1e-12, "run.duration": duration,
-        "run.output_interval": 0.01})
+        "numerics.wall_viscosity": 1.0, "surge.amplitude": 1e-12, **extra})
+
+
+def still_run(dx: float, dtype: str, diffusion: str, alpha: float, settle: float,
+              duration: float, windows: list[float], out: Path, delta: float = 0.1) -> list[dict]:
+    scene = still_scene(dx, dtype, diffusion, alpha, settle, delta,
+                        **{"run.duration": duration, "run.output_interval": 0.01})
     length = scene.tank.length
     scene = scene.replace(probes={"x": [0.05, 0.5 * length, length - 0.05]})
     res = jaxslosh.run(scene, out=out / f"still_{dx}_{dtype}_{diffusion}_{delta}_{alpha}_{settle}",
@@ -94,10 +101,7 @@ def settled_rows(dx: float, dtype: str, diffusion: str, alpha: float, settle: fl
     from jaxslosh.sph.forces import density_from_pressure
     from jaxslosh.studies.run import make_simulation
 
-    scene = jaxslosh.load_scene(CONFIG, {
-        "numerics.dx": dx, "numerics.dtype": dtype, "numerics.density_diffusion": diffusion,
-        "numerics.alpha": alpha, "numerics.delta": delta, "numerics.settle": settle,
-        "numerics.wall_viscosity": 1.0, "surge.amplitude": 1e-12})
+    scene = still_scene(dx, dtype, diffusion, alpha, settle, delta)
     sim = make_simulation(scene, energy_budget=False)
     system = sim.system
     inputs = case_inputs(scene, system)

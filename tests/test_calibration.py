@@ -70,6 +70,7 @@ def test_smagorinsky_constant_is_calibratable_with_the_exact_derivative():
         make_misfit(scene.replace(**{"numerics.eddy_viscosity": "none"}), None,
                     ["numerics.smagorinsky"], window=(0.0, 0.4))
 
+
 def test_forward_mode_equals_reverse_mode():
     """The two ways of taking the derivative (ad_mode) are the same derivative: d/d(alpha,
     delta) of a 1 s run with neighbour rebuilds, truncated every 0.5 s (the tangent reset where the
