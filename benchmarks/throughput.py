@@ -105,7 +105,7 @@ def _with_builder(sim, builder: str | None):
 def measure(dx: float, warmup: float, duration: float, dtype: str, numba: bool,
             builder: str | None = None, diffusion: str = "none",
             wall_contact: str = "reflect", kernel: str | None = None,
-            eddy: str = "none") -> list[dict]:
+            eddy: str = "none", compensated: str = "on") -> list[dict]:
     name, _, h_over_dx = (kernel or "").partition(":")
     extra = {"numerics.kernel": name} if name else {}
     if h_over_dx:
@@ -113,6 +113,7 @@ def measure(dx: float, warmup: float, duration: float, dtype: str, numba: bool,
     scene = jaxslosh.load_scene(CONFIG, {**extra, "numerics.dx": dx, "numerics.dtype": dtype,
                                          "numerics.wall_contact": wall_contact,
                                          "numerics.eddy_viscosity": eddy,
+                                         "numerics.compensated_drift": compensated == "on",
                                          "numerics.density_diffusion": diffusion,
                                          # the spray rule with the diffusion (its row sums
                                          # are the antuono gradient's); without, the
@@ -150,6 +151,7 @@ def measure(dx: float, warmup: float, duration: float, dtype: str, numba: bool,
                   kernel=scene.numerics.kernel, h_over_dx=scene.numerics.h_over_dx,
                   pairs_per_fluid_particle=pairs / system.n_fluid, dt=system.dt,
                   wall_contact=wall_contact, eddy_viscosity=eddy, dx=dx,
+                  compensated_drift=compensated,
                   dtype=dtype, particles=n,
                   fluid=system.n_fluid, wall=system.n_wall, steps=steps,
                   device=f"{jax.devices()[0].platform}: {_machine()}")
@@ -207,6 +209,9 @@ def main() -> None:
                    choices=["none", "smagorinsky"],
                    help="numerics.eddy_viscosity of the step (default none, the scene "
                         "default; numba runs with none only)")
+    p.add_argument("--compensated-drift", nargs="+", default=["on"], choices=["on", "off"],
+                   help="numerics.compensated_drift of the step (default on, the scene "
+                        "default; numba runs with the first)")
     p.add_argument("--json", help="also write all rows to this JSON file")
     args = p.parse_args()
     report((r for dx in args.dx for form in args.density_diffusion
@@ -214,10 +219,11 @@ def main() -> None:
             for k, builder in enumerate(args.neighbors)
             for kernel in args.kernel
             for eddy in args.eddy_viscosity
+            for d, compensated in enumerate(args.compensated_drift)
             for r in measure(dx, args.warmup, args.duration, args.dtype,
-                             not args.no_numba and k == 0 and c == 0 and form == "none"
-                             and kernel is None and eddy == "none",
-                             builder, form, contact, kernel, eddy)),
+                             not args.no_numba and k == 0 and c == 0 and d == 0
+                             and form == "none" and kernel is None and eddy == "none",
+                             builder, form, contact, kernel, eddy, compensated)),
            args.json)
 
 

@@ -106,9 +106,10 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
 
 # State leaves added after checkpoints were first written, whose value is zero where an older
 # checkpoint lacks them: the spray rule's offsets (a droplet of the older run rejoins as it
-# did then) and the energy budget's sound-speed-change term.
+# did then), the energy budget's sound-speed-change term and the compensated drift's rounding
+# (an older float32 run goes on with compensation from a zero carry).
 ZERO_IF_MISSING = ("spray_offset", "energy.restart_work", "wall_contacts",
-                   "energy.contact_work")
+                   "energy.contact_work", "position_rounding", "density_rounding")
 # Output series likewise (by name, the last part of "group/name"): zero in the rows before.
 ZERO_IF_MISSING_SERIES = ("restart_work", "contact_work", "wall_contacts")
 

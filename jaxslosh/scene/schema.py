@@ -319,6 +319,13 @@ class Numerics:
                            choices=("reflect", "none"))
     dtype: str = _f("str", "float32", doc="floating-point precision",
                     choices=("float32", "float64"))
+    compensated_drift: bool = _f("bool", True, doc="float32: add each step's drift of the "
+                                 "positions and densities with Kahan's compensated summation, "
+                                 "so that their round-off does not accumulate (a drift is a "
+                                 "few float32 units of a density of ~1000 kg/m^3 in slow "
+                                 "flow; without it a still tank at dx 0.02 moves 25x as much "
+                                 "in its first 0.5 s as in float64; jaxslosh.sph.integrate); "
+                                 "no effect in float64")
     skin: float = _f("float", 0.35, doc="neighbour-list skin in units of dx", lo=0, hi=3,
                      lo_open=True)
     wall_layers: int = _f("int", 0, doc="layers of wall particles (0 = enough to cover the "
