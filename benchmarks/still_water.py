@@ -192,9 +192,12 @@ def motion_at_end(results, scene) -> dict:
         every = np.concatenate([pos, wall])
         deep = np.flatnonzero(pos[:, 1] < pos[:, 1].max() - 4 * dx)
         near = cKDTree(every).query_ball_point(pos[deep], 3 * h)
-        conc = np.array([np.sum(np.asarray(kernel_from_r2(
-            np.sum((every[js] - pos[i]) ** 2, axis=1), h, scene.numerics.kernel)) * volume[js])
-            for i, js in zip(deep, near, strict=True)])
+        # every (row, neighbour) pair at once: one kernel evaluation, then the rows' sums
+        rows = np.repeat(np.arange(len(deep)), [len(js) for js in near])
+        js = np.concatenate(near).astype(int)
+        r2 = np.sum((every[js] - pos[deep[rows]]) ** 2, axis=1)
+        weights = np.asarray(kernel_from_r2(r2, h, scene.numerics.kernel)) * volume[js]
+        conc = np.bincount(rows, weights=weights, minlength=len(deep))
         closest = cKDTree(pos).query(pos, k=2)[0][:, 1].min() / dx
         return (float(f"{np.mean(conc):.6f}"), float(f"{np.sqrt(np.mean((conc - 1.0) ** 2)):.3g}"),
                 round(float(closest), 3))
