@@ -17,6 +17,10 @@ modal theory is the answer. For each variant of the method and each dx this meas
   horizontal one at the free-surface corner (dx = 0.02);
 - ``bands`` (``bands_second_order``): the RMS of the difference from linear (second-order)
   theory in frequency bands of omega / omega_1, over RMS(linear);
+- ``probe_windows``: per 1 s window the lag and amplitude factor of the probe series that fit
+  linear theory's best, and ``probe_fit``: the fit of ``mode1_fit`` below applied to the
+  probe series itself, for SPH and for linear theory (the forced response at the forcing
+  frequency, its amplitude in mm and phase, and a free part near omega_1 with its decay);
 - with ``--mode-probes N``, N more probes at the cell centres l (i + 1/2) / N give the
   surface's cosine modes zeta_n(t), n = 1, 3, 5 (``modes``: SPH's amplitude against linear
   theory's and their relative RMS difference) and a fit of zeta_1 to the forced response at
@@ -202,6 +206,9 @@ def forced(dx: float, variant: str, out: Path, mode_probes: int = 0) -> dict:
                relative_rms_second_order=float(math.sqrt(np.mean((e - e2) ** 2)) / norm),
                bands=band_rms(t, e - ref, scene.omega1, norm),
                bands_second_order=band_rms(t, e - e2, scene.omega1, norm),
+               probe_windows=window_fit(t, e, ref),
+               probe_fit={"sph": mode_fit(t, e, omega, scene.omega1),
+                          "linear": mode_fit(t, ref, omega, scene.omega1)},
                wall_s=round(wall, 1))
     if mode_probes:
         n0 = len(base.probes.x)

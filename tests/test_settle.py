@@ -27,10 +27,10 @@ def _probe_rms(scene, out):
 
 def test_settling_removes_the_start_up_waves_of_the_lattice(tmp_path):
     """Started from the lattice the tank at rest makes waves (the kernel truncated at the free
-    surface and beside the dry wall particles: measured 0.65 / 0.74 mm RMS at the wall and the
-    centre probes over 1.2 s, ~0.03 dx); settled for 0.5 s they are 0.053 / 0.025 mm. The probes are
-    zeroed on the settled still state, so they read exactly 0 at t = 0. Without density
-    diffusion: the settling's own effect (the default diffusion's is the next test)."""
+    surface and beside the dry wall particles: measured 0.86 / 0.68 mm RMS at the wall and the
+    centre probes over 1.2 s, ~0.03 dx); settled for 0.5 s they are 0.019 / 0.019 mm. The
+    probes are zeroed on the settled still state, so they read exactly 0 at t = 0. Without
+    density diffusion: the settling's own effect (the default diffusion's is the next test)."""
     rms = {}
     for settle in (0.0, 0.5):
         res = jaxslosh.run(_still(settle), out=tmp_path / str(settle), progress=False,
@@ -40,21 +40,27 @@ def test_settling_removes_the_start_up_waves_of_the_lattice(tmp_path):
         if settle:
             np.testing.assert_array_equal(res.elevation[0], 0.0)
     assert np.all(rms[0.0] > 0.3e-3)
-    assert np.all(rms[0.5] < 0.15e-3)
-    assert np.all(rms[0.5] < 0.25 * rms[0.0])
+    assert np.all(rms[0.5] < 0.06e-3)
+    assert np.all(rms[0.5] < 0.1 * rms[0.0])
 
 
 def test_still_water_creep_of_the_default_diffusion_falls_under_refinement(tmp_path):
     """With the default density diffusion ("antuono") the settled top rows, whose density is
     not hydrostatic (eq. 8's equilibrium with a truncated kernel), keep diffusing, and the
-    still level creeps up: measured (settled 0.5 s, 1.2 s) probe RMS 0.157 / 0.076 mm at
-    dx = 0.025 and 0.011 / 0.022 mm at dx = 0.0125 (no diffusion: 0.053 / 0.025 and 0.014 /
-    0.006 mm). It is a truncation error that falls faster than dx^2: the bound asks for 4x
-    (dx^2) and 0.05 mm at the finer dx."""
+    still level creeps: measured (settled 0.5 s, 1.2 s) probe RMS 0.032 / 0.030 mm at
+    dx = 0.025 and 0.012 / 0.007 mm at dx = 0.0125 (the default mass reading; the column
+    reading is the same to 0.0002 mm). It is a
+    truncation error that falls at least as dx: the bound asks for 2x and 0.02 mm at the
+    finer dx. The crossing reading (probes.method = "crossing") adds the top particles'
+    arrangement to it: 0.150 / 0.071 mm at dx = 0.025, which the bound asks to be over 2x
+    the mass reading's (docs/models.md, "The probe that reads the arrangement")."""
     coarse = _probe_rms(_still(0.5, "antuono", 0.025), tmp_path / "coarse")
     fine = _probe_rms(_still(0.5, "antuono", 0.0125), tmp_path / "fine")
-    assert np.max(fine) < 0.25 * np.max(coarse), (coarse, fine)
-    assert np.max(fine) < 0.05e-3, fine
+    assert np.max(fine) < 0.5 * np.max(coarse), (coarse, fine)
+    assert np.max(fine) < 0.02e-3, fine
+    crossing = _probe_rms(_still(0.5, "antuono", 0.025).replace(**{"probes.method": "crossing"}),
+                          tmp_path / "crossing")
+    assert np.max(crossing) > 2 * np.max(coarse), (crossing, coarse)
 
 
 def test_settled_inputs_keep_the_mass_and_stay_near_the_lattice():

@@ -227,8 +227,10 @@ class Simulation:
 
     def elevation(self, inputs: CaseInputs, state: SPHState):
         """Probe elevations (P,) in m."""
-        return probe_elevation(self.probe_geometry, state.position,
-                               inputs.mass / state.density) - inputs.probe_zero
+        # "mass" reads the incompressible liquid of the same mass: m_j / rho0 (probes.method)
+        volume = inputs.mass / (inputs.params.rho0 if self.probe_geometry.method == "mass"
+                                else state.density)
+        return probe_elevation(self.probe_geometry, state.position, volume) - inputs.probe_zero
 
     def health(self, inputs: CaseInputs, state: SPHState, rebuilds=0) -> dict:
         """The health scalars of a state (:data:`jaxslosh.output.results.HEALTH_SERIES`, and
@@ -519,7 +521,8 @@ def make_simulation(scene: Scene, energy_budget: bool | None = None) -> Simulati
     system = make_system(scene, energy_budget)
     n_outputs = int(round(scene.run.duration / scene.run.output_interval))
     geom = make_probes(scene.probes.x, scene.tank.length, scene.tank.height, scene.fluid.depth,
-                       scene.numerics.dx, scene.smoothing_length, scene.numerics.kernel)
+                       scene.numerics.dx, scene.smoothing_length, scene.numerics.kernel,
+                       scene.probes.method)
     sensors = jnp.asarray(np.asarray(scene.sensors.positions, float).reshape(-1, 2),
                           system.dtype)
     face = ()

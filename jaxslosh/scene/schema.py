@@ -352,6 +352,13 @@ class Probes:
 
     x: tuple[float, ...] = _f("floats", [0.05], doc="probe positions from the left wall",
                               unit="m")
+    method: str = _f("str", "mass", doc="SPH: how a probe reads the elevation: \"mass\", "
+                     "the liquid column's mass under the probe over rho0 (the surface of the "
+                     "incompressible liquid the weakly compressible one stands for); "
+                     "\"column\", its volume, sum m / rho (the compressed column's own "
+                     "height); \"crossing\", where the smoothed fluid fraction is 1/2, as a "
+                     "wire gauge does (the only reading until 2026-12-24, which also sees how the "
+                     "top particles are arranged)", choices=("mass", "column", "crossing"))
 
 
 @dataclass(frozen=True)
