@@ -6,7 +6,8 @@ at the highest crest, coloured by pressure).
 
 The other README figures come from their own scripts: coupled_study.py (coupled_study.png),
 response_curve.py (response_curve.png), validity.py (validity.png) and
-``jaxslosh chart speed-accuracy`` (speed_accuracy.png). A finished run in --out is reused.
+``jaxslosh chart speed-accuracy`` (speed_accuracy.png). A finished run of the same scene in
+--out is reused.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import numpy as np  # noqa: E402
 
 import jaxslosh  # noqa: E402
 from jaxslosh.output.records import compare, load_record, resolve_record  # noqa: E402
+from jaxslosh.output.results import load_if_complete  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -34,13 +36,8 @@ def main(argv=None) -> None:
     out = Path(args.out) / f"faltinsen_dx{args.dx:g}"
     scene = jaxslosh.load_scene(ROOT / "configs/faltinsen_T1.3.toml",
                                 {"numerics.dx": args.dx, "run.snapshot_interval": 0.1})
-    res = None
-    if (out / "results.h5").is_file():
-        res = jaxslosh.load_results(out)
-        if res.status != "completed":
-            res = None
-    if res is None:
-        res = jaxslosh.run(scene, out=out, plot=False)
+    # a finished run of exactly this scene (the resolved TOML) is reused, any other re-run
+    res = load_if_complete(out, scene) or jaxslosh.run(scene, out=out, plot=False)
     t_r, e_r = load_record(resolve_record(scene.record.file, scene.source))
     m = compare(res.probe_time, res.elevation[:, 0], t_r, e_r, 0.0, 9.9)
     img = ROOT / "docs/img"
