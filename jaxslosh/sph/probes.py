@@ -175,7 +175,7 @@ def probe_elevation(geom: ProbeGeometry, position, volume):
     surface = jnp.where(k == 0, 0.0, z_lo + frac * dz)
     surface = jnp.where(any_below, surface, zs[-1])
     if geom.method == "crossing":
-        return surface - geom.depth   # "mass": depth is the still column's mass / rho0
+        return surface - geom.depth
     # "column" and "mass": H = sum_k dz sum_j V_j W(r_k - r_j) / N_x, the samples below the bottom
     # included and those more than R above the crossing left out (module docstring)
     weighted = phi * jnp.asarray(geom.norm, dtype)                       # (P, M) un-normalised
