@@ -34,13 +34,11 @@ import numpy as np
 
 import jaxslosh
 from jaxslosh.engine.program import case_inputs
-from jaxslosh.scene import parse_override
+from jaxslosh.scene import PROBE_METHODS, parse_override
 from jaxslosh.studies.run import make_simulation
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _report import report  # noqa: E402
-
-METHODS = ("mass", "column", "crossing")
 
 
 class _Particles:
@@ -53,7 +51,7 @@ class _Particles:
 def readings(scene, results, x) -> dict[str, np.ndarray]:
     """Each method's elevation (S, P) in m at probes ``x`` over the run's S snapshots."""
     out = {}
-    for method in METHODS:
+    for method in PROBE_METHODS:
         sc = scene.replace(**{"probes.method": method, "probes.x": list(x)})
         sim = make_simulation(sc)
         inputs = case_inputs(sc, sim.system)

@@ -26,11 +26,12 @@ def _scene(**over):
     return jaxslosh.load_scene("configs/small_amplitude.toml", {"numerics.dx": DX, **over})
 
 
-def _read(scene, position, volume, method, x=PROBES):
+def _read(scene, position, mass, density, method, x=PROBES):
     geom = make_probes(x, scene.tank.length, scene.tank.height, scene.fluid.depth, DX,
                        scene.smoothing_length, scene.numerics.kernel, method)
-    return np.asarray(probe_elevation(geom, np.asarray(position, np.float32),
-                                      np.asarray(volume, np.float32)), float)
+    f32 = lambda a: np.asarray(a, np.float32)  # noqa: E731
+    return np.asarray(probe_elevation(geom, f32(position), f32(mass), f32(density),
+                                      np.float32(scene.fluid.density)), float)
 
 
 class _Particles:   # the two fields of a state that Simulation.elevation reads
@@ -81,9 +82,9 @@ def test_column_reads_the_lattice_at_rest_as_the_still_depth_up_to_the_walls():
     reason the column reading's denominator is discrete."""
     scene = _scene()
     fluid = initial_fluid(scene)
-    column = _read(scene, fluid.position, fluid.mass / fluid.density, "column")
+    column = _read(scene, fluid.position, fluid.mass, fluid.density, "column")
     assert np.max(np.abs(column)) < 2e-6, column
-    crossing = _read(scene, fluid.position, fluid.mass / fluid.density, "crossing")
+    crossing = _read(scene, fluid.position, fluid.mass, fluid.density, "crossing")
     assert np.max(np.abs(crossing)) > 1e-4, crossing   # what the column reading removes
 
 
@@ -98,7 +99,7 @@ def test_column_reads_a_standing_wave_surface(mode):
     a = 0.01
     scene = _scene(**{"initial.surface_mode": mode, "initial.surface_amplitude": a})
     fluid = initial_fluid(scene)
-    column = _read(scene, fluid.position, fluid.mass / fluid.density, "column")
+    column = _read(scene, fluid.position, fluid.mass, fluid.density, "column")
     k = mode * math.pi / scene.tank.length
     expected = (a * math.exp(-(k * scene.smoothing_length) ** 2 / 4)
                 * np.cos(k * np.asarray(PROBES)))
@@ -114,15 +115,14 @@ def test_column_reads_the_volume_not_the_arrangement():
     "The probe that reads the arrangement")."""
     scene = _scene()
     fluid = initial_fluid(scene)
-    volume = fluid.mass / fluid.density
+    n = len(fluid.mass)
     rng = np.random.default_rng(3)
-    moved = fluid.position + np.stack(
-        [np.zeros(len(volume)), rng.uniform(-0.15, 0.15, len(volume)) * DX], axis=-1)
-    still = _read(scene, fluid.position, volume, "column")
-    shaken = _read(scene, moved, volume, "column")
+    moved = fluid.position + np.stack([np.zeros(n), rng.uniform(-0.15, 0.15, n) * DX], axis=-1)
+    still = _read(scene, fluid.position, fluid.mass, fluid.density, "column")
+    shaken = _read(scene, moved, fluid.mass, fluid.density, "column")
     assert np.max(np.abs(shaken - still)) < 2e-6, shaken - still
-    crossing = (_read(scene, moved, volume, "crossing")
-                - _read(scene, fluid.position, volume, "crossing"))
+    crossing = (_read(scene, moved, fluid.mass, fluid.density, "crossing")
+                - _read(scene, fluid.position, fluid.mass, fluid.density, "crossing"))
     assert np.max(np.abs(crossing)) > 0.01 * DX, crossing
 
 
@@ -131,13 +131,13 @@ def test_column_leaves_out_a_droplet_above_the_column():
     crossing) over a probe is spray, not column: neither reading sees it."""
     scene = _scene()
     fluid = initial_fluid(scene)
-    volume = fluid.mass / fluid.density
     drop = np.array([[0.4, scene.fluid.depth + 0.2]])
     with_drop = np.concatenate([fluid.position, drop])
-    volume_drop = np.concatenate([volume, volume[:1]])
+    mass_drop = np.concatenate([fluid.mass, fluid.mass[:1]])
+    density_drop = np.concatenate([fluid.density, fluid.density[:1]])
     for method in ("column", "crossing"):
-        base = _read(scene, fluid.position, volume, method, x=[0.4])
-        dropped = _read(scene, with_drop, volume_drop, method, x=[0.4])
+        base = _read(scene, fluid.position, fluid.mass, fluid.density, method, x=[0.4])
+        dropped = _read(scene, with_drop, mass_drop, density_drop, method, x=[0.4])
         assert abs(dropped[0] - base[0]) < 2e-6, (method, base, dropped)
 
 

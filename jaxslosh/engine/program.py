@@ -227,10 +227,8 @@ class Simulation:
 
     def elevation(self, inputs: CaseInputs, state: SPHState):
         """Probe elevations (P,) in m."""
-        # "mass" reads the incompressible liquid of the same mass: m_j / rho0 (probes.method)
-        volume = inputs.mass / (inputs.params.rho0 if self.probe_geometry.method == "mass"
-                                else state.density)
-        return probe_elevation(self.probe_geometry, state.position, volume) - inputs.probe_zero
+        return probe_elevation(self.probe_geometry, state.position, inputs.mass, state.density,
+                               inputs.params.rho0) - inputs.probe_zero
 
     def health(self, inputs: CaseInputs, state: SPHState, rebuilds=0) -> dict:
         """The health scalars of a state (:data:`jaxslosh.output.results.HEALTH_SERIES`, and

@@ -40,6 +40,7 @@ __all__ = [
     "MotionFile",
     "MOTION_COLUMNS",
     "MOTION_FORMATS",
+    "PROBE_METHODS",
     "Numerics",
     "Probes",
     "Sensors",
@@ -210,6 +211,7 @@ class IrregularPitch(_IrregularBase):
 
 
 MOTION_FORMATS = ("table", "dualsphysics", "openfoam")
+PROBE_METHODS = ("mass", "column", "crossing")   # probes.method (jaxslosh.sph.probes)
 MOTION_COLUMNS = ("t", "x", "z", "theta", "x_rate", "z_rate", "theta_rate", "x_acceleration",
                   "z_acceleration", "theta_acceleration", "")
 
@@ -358,7 +360,7 @@ class Probes:
                      "\"column\", its volume, sum m / rho (the compressed column's own "
                      "height); \"crossing\", where the smoothed fluid fraction is 1/2, as a "
                      "wire gauge does (the only reading until 2026-12-24, which also sees how the "
-                     "top particles are arranged)", choices=("mass", "column", "crossing"))
+                     "top particles are arranged)", choices=PROBE_METHODS)
 
 
 @dataclass(frozen=True)

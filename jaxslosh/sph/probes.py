@@ -59,6 +59,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxslosh.motion import body_force
+from jaxslosh.scene import PROBE_METHODS
 from jaxslosh.sph.boundaries import lattice_spacing, sensor_pressure
 from jaxslosh.sph.kernels import kernel_from_r2, support
 
@@ -123,9 +124,8 @@ def make_probes(x, length: float, height: float, depth: float, dx: float, h: flo
                 kernel: str = "gaussian_c1", method: str = "mass") -> ProbeGeometry:
     """Sampling geometry for probes at positions ``x`` (m from the left wall), read by
     ``method`` ("mass", "column" or "crossing", module docstring)."""
-    if method not in ("column", "crossing", "mass"):
-        raise ValueError(f"probes.method = {method!r}: use \"column\", \"mass\" or "
-                         "\"crossing\"")
+    if method not in PROBE_METHODS:
+        raise ValueError(f"probes.method = {method!r}: use one of {', '.join(PROBE_METHODS)}")
     x = np.asarray(x, float)
     dz = 0.25 * dx
     z = (np.arange(int(np.ceil(height / dz))) + 0.5) * dz
@@ -148,20 +148,22 @@ def make_probes(x, length: float, height: float, depth: float, dx: float, h: flo
                          z_below=z_below, norm_x=norm_x, reach=reach, length=length)
 
 
-def probe_elevation(geom: ProbeGeometry, position, volume):
+def probe_elevation(geom: ProbeGeometry, position, mass, density, rho0):
     """Free-surface elevation (P,) in m relative to the still level, at each probe, from the
-    fluid particles' positions (N, 2) and volumes (N,): V_j = m_j / rho_j for "column" and
-    "crossing", m_j / rho0 for "mass" (module docstring)."""
+    fluid particles' positions (N, 2), masses (N,) and densities (N,): the reading sums the
+    volumes V_j = m_j / rho_j ("column", "crossing") or m_j / rho0 ("mass", the incompressible
+    liquid of the same mass; module docstring)."""
     if len(geom.x) == 0:
         return jnp.zeros((0,), position.dtype)
+    volume = mass / (rho0 if geom.method == "mass" else density)
     dtype = position.dtype
     xs = jnp.asarray(geom.x, dtype)
     zs = jnp.asarray(geom.z, dtype)
     dx2 = (position[None, :, 0] - xs[:, None]) ** 2                      # (P, N)
     dz2 = (position[None, :, 1] - zs[:, None]) ** 2                      # (M, N)
     r2 = dx2[:, None, :] + dz2[None, :, :]                               # (P, M, N)
-    phi = (jnp.sum(kernel_from_r2(r2, geom.h, geom.kernel) * volume, axis=-1)
-           / jnp.asarray(geom.norm, dtype))
+    summed = jnp.sum(kernel_from_r2(r2, geom.h, geom.kernel) * volume, axis=-1)   # (P, M)
+    phi = summed / jnp.asarray(geom.norm, dtype)
     below = phi < 0.5
     m = len(geom.z)
     any_below = jnp.any(below, axis=1)
@@ -178,12 +180,11 @@ def probe_elevation(geom: ProbeGeometry, position, volume):
         return surface - geom.depth
     # "column" and "mass": H = sum_k dz sum_j V_j W(r_k - r_j) / N_x, the samples below the bottom
     # included and those more than R above the crossing left out (module docstring)
-    weighted = phi * jnp.asarray(geom.norm, dtype)                       # (P, M) un-normalised
     counted = zs[None, :] <= surface[:, None] + geom.reach
     below = jnp.asarray(geom.z_below, dtype)
     r2_below = dx2[:, None, :] + (position[None, :, 1] - below[:, None]) ** 2      # (P, B, N)
     under = jnp.sum(kernel_from_r2(r2_below, geom.h, geom.kernel) * volume, axis=(-2, -1))
-    column = dz * (jnp.sum(jnp.where(counted, weighted, 0.0), axis=1) + under)
+    column = dz * (jnp.sum(jnp.where(counted, summed, 0.0), axis=1) + under)
     still = jnp.sum(volume) / geom.length if geom.method == "mass" else geom.depth
     return column / jnp.asarray(geom.norm_x, dtype) - still
 
