@@ -226,11 +226,7 @@ def contact_work(motion: Motion, t, mass, before, after, contact):
     (Nf,) bool of m (|U|^2 / 2 + g Z) after the contact minus before, at time t (s) with the
     (position, velocity) pairs ``before`` and ``after`` (tank frame; module docstring),
     particle by particle (no difference of two large sums)."""
-    def specific(position, velocity):          # J/kg
-        ux, uz, height = _inertial(motion, t, position, velocity)
-        return 0.5 * (ux * ux + uz * uz) + motion.gravity * height
-
-    return jnp.sum(jnp.where(contact, mass * (specific(*after) - specific(*before)), 0.0))
+    return jnp.sum(jnp.where(contact, _mechanical_change(motion, t, mass, before, after), 0.0))
 
 
 def shifting_work(motion: Motion, t, mass, before, after):
@@ -240,11 +236,18 @@ def shifting_work(motion: Motion, t, mass, before, after):
     particle by particle. The shift moves a particle without a force and carries its
     velocity with it (eq. S4); the compression energy its density correction changes is left
     in the residual, with the density drift's time error (module docstring)."""
+    return jnp.sum(_mechanical_change(motion, t, mass, before, after))
+
+
+def _mechanical_change(motion: Motion, t, mass, before, after):
+    """m_i (|U|^2 / 2 + g Z) of the (position, velocity) ``after`` minus that of ``before``
+    (tank frame, each (Nf, 2)) at time t (s), particle by particle (Nf,) in J/m: the work of
+    a move made outside the pair forces (:func:`contact_work`, :func:`shifting_work`)."""
     def specific(position, velocity):          # J/kg
         ux, uz, height = _inertial(motion, t, position, velocity)
         return 0.5 * (ux * ux + uz * uz) + motion.gravity * height
 
-    return jnp.sum(mass * (specific(*after) - specific(*before)))
+    return mass * (specific(*after) - specific(*before))
 
 
 def _inertial(motion: Motion, t, position, velocity):
