@@ -27,7 +27,8 @@ from jaxslosh.sph.kernels import kernel_gradient_factor
 __all__ = ["SPHParams", "PairGeometry", "pair_geometry", "pressure_from_density",
            "density_from_pressure", "sound_speed_at", "velocity_gradients", "continuity_rate",
            "density_diffusion_rate", "pair_density_difference",
-           "renormalized_density_gradient", "renormalized_velocity_gradient", "sparse_support",
+           "renormalized_density_gradient", "renormalized_velocity_gradient",
+           "renormalized_density_and_velocity_gradients", "sparse_support",
            "ambient_spray", "DENSITY_DIFFUSION",
            "HYDROSTATIC_DIFFUSION", "RENORMALIZATION_MIN_DET",
            "momentum_rate", "momentum_coefficients", "pair_sum", "row_sums",
@@ -292,6 +293,22 @@ def renormalized_velocity_gradient(pairs: PairGeometry, volume_j, fluid_j):
     ((g_xx, g_xz), (g_zx, g_zz)), sparse = _renormalized_solves(mxx, mxz, mzz, (bxx, bxz),
                                                                 (bzx, bzz))
     return (g_xx, g_xz, g_zx, g_zz), sparse
+
+
+def renormalized_density_and_velocity_gradients(pairs: PairGeometry, difference, volume_j,
+                                                fluid_j):
+    """:func:`renormalized_density_gradient` and :func:`renormalized_velocity_gradient` from
+    one pass over the pairs (M_i summed once): ((grad rho) (R, 2) in kg/m^4, (G_xx, G_xz,
+    G_zx, G_zz) each (R,) in 1/s, sparse (R,) bool), for a caller that needs both
+    (the particle shifting's eq. S4)."""
+    _, (mxx, mxz, mzz, bx, bz, bxx, bxz, bzx, bzz) = _renormalization_sums(
+        pairs, volume_j, fluid_j, lambda w, x, z: -difference * w * x,
+        lambda w, x, z: -difference * w * z, lambda w, x, z: w * pairs.vx * x,
+        lambda w, x, z: w * pairs.vx * z, lambda w, x, z: w * pairs.vz * x,
+        lambda w, x, z: w * pairs.vz * z)
+    (rho, (g_xx, g_xz), (g_zx, g_zz)), sparse = _renormalized_solves(
+        mxx, mxz, mzz, (bx, bz), (bxx, bxz), (bzx, bzz))
+    return jnp.stack(rho, axis=-1), (g_xx, g_xz, g_zx, g_zz), sparse
 
 
 def sparse_support(pairs: PairGeometry, volume_j, fluid_j):

@@ -91,8 +91,8 @@ from jaxslosh.sph.forces import (
     pair_geometry,
     pair_sum,
     pressure_from_density,
+    renormalized_density_and_velocity_gradients,
     renormalized_density_gradient,
-    renormalized_velocity_gradient,
     sound_speed_at,
     sparse_support,
     velocity_gradients,
@@ -599,8 +599,8 @@ class SPHSystem:
         with the neighbours' volumes; the shift delta r_i = dt u_i of eq. (S1), not made
         where it would cross a wall line, carries each particle's density and velocity with
         it to first order (eq. S4), with their renormalised gradients over the fluid
-        neighbours (:func:`~jaxslosh.sph.forces.renormalized_density_gradient`,
-        :func:`~jaxslosh.sph.forces.renormalized_velocity_gradient`; zero in spray). The
+        neighbours (:func:`~jaxslosh.sph.forces.renormalized_density_and_velocity_gradients`,
+        one pass for both; zero in spray). The
         roundings are the compensated drift's (None without), carried through the sums.
         ``pair_density`` (Nf,): the densities whose neighbour values ``pairs`` holds (default
         ``density``), of which the density gradient is taken."""
@@ -615,10 +615,8 @@ class SPHSystem:
         shift = jnp.where(crossing[:, None], 0.0, shift)
         own = density if pair_density is None else pair_density
         # (the renormalised sums take the fluid slots only: wall slots' V need no masking)
-        grad_rho, _ = renormalized_density_gradient(geometry, thermo[..., 0] - own[:, None],
-                                                    thermo[..., 2], fluid_j)
-        (g_xx, g_xz, g_zx, g_zz), _ = renormalized_velocity_gradient(geometry, thermo[..., 2],
-                                                                     fluid_j)
+        grad_rho, (g_xx, g_xz, g_zx, g_zz), _ = renormalized_density_and_velocity_gradients(
+            geometry, thermo[..., 0] - own[:, None], thermo[..., 2], fluid_j)
         sx, sz = shift[:, 0], shift[:, 1]
         velocity = velocity + jnp.stack([g_xx * sx + g_xz * sz, g_zx * sx + g_zz * sz], axis=-1)
         density, density_rounding = compensated_sum(density, jnp.sum(grad_rho * shift, axis=-1),
